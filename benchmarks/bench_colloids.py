@@ -26,11 +26,11 @@ the colloid-only terms (magnetics, steric, confinement, contact) for the 220 col
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import resource
 import time
+
+from _report import emit, machine  # benchmarks/_report.py (scripts run from benchmarks/)
 
 
 def _timed(fn):
@@ -102,14 +102,9 @@ def main():
     a = ap.parse_args()
     res = run(a.rounds, a.chunk)
     report = {"benchmark": "colloids", "scene": "roller_ensemble (220 rollers, 40,768 SPH particles)",
-              "machine": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
-              "load_average_1min_at_end": os.getloadavg()[0], **res, "colloid_overhead_target": 0.25,
+              **machine(), "load_average_1min_at_end": os.getloadavg()[0], **res, "colloid_overhead_target": 0.25,
               "overhead_target_met": bool(max(res["colloid_overhead_wall"], res["colloid_overhead_cpu"]) < 0.25)}
-    text = json.dumps(report, indent=2)
-    print(text)
-    if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+    emit(report, a.out)
 
 
 if __name__ == "__main__":

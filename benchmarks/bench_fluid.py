@@ -18,11 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
 import time
+
+from _report import emit, machine  # benchmarks/_report.py (scripts run from benchmarks/)
 
 
 def run_variant(case: str, naive: bool, steps: int, chunk: int) -> dict:
@@ -99,13 +100,8 @@ def main():
             print(json.dumps(r), file=sys.stderr)
         results.append({"case": case, "speedup_skin_over_naive":
                         pair["verlet_skin"] / pair["naive_rebuild_every_step"]})
-    report = {"benchmark": "fluid", "machine": platform.processor() or platform.machine(),
-              "cpu_count": os.cpu_count(), "results": results}
-    text = json.dumps(report, indent=2)
-    print(text)
-    if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+    report = {"benchmark": "fluid", **machine(), "results": results}
+    emit(report, a.out)
 
 
 if __name__ == "__main__":

@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import jax
 import numpy as np
@@ -253,17 +254,36 @@ def stokes_scale(mu, a, dim):
     return 4 * math.pi * mu if dim == 2 else 6 * math.pi * mu * a
 
 
+class _ArrayCell(NamedTuple):
+    """One body per periodic cell of side L: the quantities both array cases need."""
+
+    dim: int
+    L: float
+    nu: float
+    rho0: float
+    mu: float
+    tau: float  # cell volume (2D: area)
+    k_ref: float  # periodic-array drag coefficient at the nominal solid fraction
+
+    def t_end(self, opts, body_mass=0.0):
+        """opts' t_end, or the slowest relaxation: the cell's viscous modes exp(-4 pi^2 nu t / L^2)
+        (8 e-folds) and the mean flow's rise (rho tau + body mass) / (drag scale K) (6 e-folds)."""
+        relax = (self.rho0 * self.tau + body_mass) / (stokes_scale(self.mu, 1.0, self.dim) * self.k_ref)
+        return float(opts["t_end"]) or max(8.0 * self.L**2 / (4 * math.pi**2 * self.nu), 6.0 * relax)
+
+
+def _array_cell(sc, a) -> _ArrayCell:
+    dim, L = sc.static.dim, sc.static.box[0]
+    nu, rho0 = a["nu"], a["rho0"]
+    return _ArrayCell(dim=dim, L=L, nu=nu, rho0=rho0, mu=rho0 * nu, tau=L**dim,
+                      k_ref=array_drag(colloid_cases.nominal_fraction(1.0, L, dim), dim))
+
+
 def stokes_drag(**overrides):
     sc, a, opts = _build(colloid_cases.stokes_drag, overrides, {"t_end": 0.0})
-    dim = sc.static.dim
-    L = sc.static.box[0]
-    nu, rho0 = a["nu"], a["rho0"]
-    mu = rho0 * nu
-    tau = L**dim
-    k_ref = array_drag(colloid_cases.nominal_fraction(1.0, L, dim), dim)
-    # slowest scales: cell modes exp(-4 pi^2 nu t / L^2), mean flow rho tau / (scale K); 8 and 6 e-folds
-    relax = rho0 * tau / (stokes_scale(mu, 1.0, dim) * k_ref)
-    t_end = float(opts["t_end"]) or max(8.0 * L**2 / (4 * math.pi**2 * nu), 6.0 * relax)
+    cell = _array_cell(sc, a)
+    dim, L, nu, rho0, mu, tau, k_ref = cell
+    t_end = cell.t_end(opts)
     t0 = time.perf_counter()
     nf = sc.static.n_fluid
 
@@ -298,15 +318,10 @@ def stokes_drag(**overrides):
 
 def sedimentation(**overrides):
     sc, a, opts = _build(colloid_cases.sedimentation, overrides, {"t_end": 0.0})
-    dim = sc.static.dim
-    L = sc.static.box[0]
-    nu, rho0 = a["nu"], a["rho0"]
-    mu = rho0 * nu
-    tau = L**dim
-    k_ref = array_drag(colloid_cases.nominal_fraction(1.0, L, dim), dim)
+    cell = _array_cell(sc, a)
+    dim, L, nu, rho0, mu, tau, k_ref = cell
     m_body = float(sc.bodies.mass[0])
-    relax = (rho0 * tau + m_body) / (stokes_scale(mu, 1.0, dim) * k_ref)
-    t_end = float(opts["t_end"]) or max(8.0 * L**2 / (4 * math.pi**2 * nu), 6.0 * relax)
+    t_end = cell.t_end(opts, m_body)
     t0 = time.perf_counter()
     nf = sc.static.n_fluid
     dx = sc.static.dx
