@@ -256,6 +256,9 @@ class ReducedParams(NamedTuple):
     hydro    strength of the rollers' wall-rotlet hydrodynamic coupling [-] (0 = none;
              1 = point rotlet of torque 8 pi mu a^3 Omega at height a above a no-slip wall,
              see roller_wall_flow); used only with ReducedStatic.hydrodynamics
+    friction tangential contact friction between touching rollers, gamma_c / alpha_t [-]
+             (0 = none; see roller_contact_friction); used only with
+             ReducedStatic.contact_friction
     """
 
     alpha_s: jax.Array
@@ -270,6 +273,7 @@ class ReducedParams(NamedTuple):
     kappa: jax.Array
     noise: jax.Array
     hydro: jax.Array
+    friction: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -299,6 +303,9 @@ class ReducedStatic:
     hydrodynamics: rollers only; True adds the wall-rotlet coupling of strength
       params.hydro (advection by the neighbours' flow and rotation by half its vorticity,
       see roller_wall_flow); False (default) skips it at no cost (params.hydro ignored).
+    contact_friction: rollers only; True adds the tangential contact friction of strength
+      params.friction (roller_contact_friction); False (default) skips it (params.friction
+      ignored).
     """
 
     kind: str
@@ -316,6 +323,7 @@ class ReducedStatic:
     frozen_dipole_field: bool = False
     rotational_noise: bool = True
     hydrodynamics: bool = False
+    contact_friction: bool = False
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -367,11 +375,12 @@ class Trajectory(NamedTuple):
 
 
 def make_params(*, alpha_s, alpha_t, alpha_r, f, b0, moment, radius, mass, inertia, kappa=0.0,
-                noise=0.0, hydro=0.0, dtype=None) -> ReducedParams:
+                noise=0.0, hydro=0.0, friction=0.0, dtype=None) -> ReducedParams:
     """Build :class:`ReducedParams` from SI numbers, every leaf an array of ``dtype``."""
     dtype = dtype or jnp.zeros(()).dtype
     vals = dict(alpha_s=alpha_s, alpha_t=alpha_t, alpha_r=alpha_r, f=f, b0=b0, moment=moment,
-                radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise, hydro=hydro)
+                radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise, hydro=hydro,
+                friction=friction)
     for k, v in vals.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ConfigError(f"{k}: must be finite, got {v}")
@@ -643,6 +652,70 @@ def roller_wall_flow(r, omega, radius):
     return _rotlet_velocity(k, omega, radius), _rotlet_vorticity(k, omega, radius)
 
 
+# ============================================================================ contact friction
+CONTACT_POWER = 24  # contact weight w_ij = (2a/d_ij)^CONTACT_POWER, the steric force's shape
+
+
+def _contact_friction(pairs: _Pairs, omega, params, wall_coupling=True):
+    """Tangential contact friction between rollers: (force (N, 3) [N], torque (N, 3) [N m]).
+
+    See ``roller_contact_friction``; ``pairs`` from ``_roller_pairs`` (positions), omega (N, 3).
+    The torque includes the rolling torque alpha_s a z x F_h of the friction force.
+    """
+    n = jnp.concatenate([pairs.rhat, jnp.zeros_like(pairs.rhat[..., :1])], axis=-1)  # (i, j): i -> j
+    arm = 0.5 / jnp.where(pairs.mask, pairs.inv, 1.0)  # d_ij / 2: centre -> contact point (midpoint)
+    w = jnp.where(pairs.mask, (2.0 * params.radius * pairs.inv) ** CONTACT_POWER, 0.0)
+    gamma = params.friction * params.alpha_t * w  # (N, N) [N s/m]
+    roll = params.alpha_s * params.radius * jnp.cross(omega, _Z)  # rolling velocities (N, 3), z = 0
+    spin_sum = omega[:, None, :] + omega[None, :, :]
+    slip = roll[:, None, :] - roll[None, :, :] + arm[..., None] * jnp.cross(spin_sum, n)
+    slip_t = slip - jnp.sum(slip * n, axis=-1, keepdims=True) * n  # tangential to the contact
+    f_ij = -gamma[..., None] * slip_t  # on i, at the contact point, from j
+    force = jnp.sum(f_ij, axis=1)
+    torque = jnp.sum(arm[..., None] * jnp.cross(n, f_ij), axis=1)
+    if wall_coupling:
+        torque = torque + params.alpha_s * params.radius * jnp.cross(_Z, force)  # z x F: in-plane F only
+    return force, torque
+
+
+def roller_contact_friction(r, omega, params, wall_coupling=True):
+    """Contact friction between touching rollers: (force (N, 3) [N], torque (N, 3) [N m]).
+
+    Two spheres touching at the midpoint c = (r_i + r_j)/2 of their centres (both at height a;
+    n_ij = (r_j - r_i)/d_ij, lever arm d_ij/2) slide against each other with the relative
+    surface velocity
+
+        g_ij = V_i - V_j + (d_ij/2) (Omega_i + Omega_j) x n_ij,    V_i = alpha_s a Omega_i x z,
+
+    V_i the rolling velocity (the slow translation by the forces, F/alpha_t, is left out). A
+    viscous tangential friction opposes it at the contact:
+
+        F_ij = -gamma_c w_ij (1 - n n) g_ij,  gamma_c = params.friction * alpha_t,
+        w_ij = (2a/d_ij)^24 (1 at contact, 0.10 at d = 2.2 a: the steric force's shape),
+
+    F_ji = -F_ij (Newton's third law), acting on i at c, so the contact torque on each sphere
+    is (d_ij/2) n_ij x F_ij -- the *same* torque on i and on j -- and the pair conserves the
+    total (orbital + spin) angular momentum exactly, for any d_ij. Parts:
+    * in-plane sliding (V_i - V_j across n) gives F in the plane and equal torques about z:
+      both headings turn by the same amount, their relative angle does not change;
+    * the vertical slip of co-rotating spheres (Omega_i + Omega_j along z x n) gives a vertical
+      F and equal horizontal torques that brake the co-rotation -- gear-like: two rollers
+      rolling the same way one behind the other are braked, counter-rolling ones are not;
+    * ``wall_coupling`` (default True): the force F_i = sum_j F_ij on a roller at the wall also
+      makes it roll along F. The model's rolling v = alpha_s a Omega x z is a rotation ->
+      translation mobility (alpha_s a/alpha_r) T x z; by the symmetry of the Stokes mobility
+      (Lorentz reciprocity) a force F then turns the roller at (alpha_s a/alpha_r) z x F,
+      i.e. an effective torque alpha_s a z x F_h. For neighbours side by side this relaxes
+      the components of Omega_i and Omega_j along n_ij towards each other,
+      T_i = alpha_s^2 a^2 gamma_c w (n n)(Omega_j - Omega_i): the only part that aligns
+      rolling directions (velocity alignment; the wall takes up its angular momentum). The
+      model's other forces do not carry this coupling.
+    The in-plane force is added to the pair forces in the translation step. Returned torque
+    includes the wall coupling when it is on.
+    """
+    return _contact_friction(_roller_pairs(r), omega, params, wall_coupling)
+
+
 # ============================================================================ step-size bound
 ROTATION_STEP_TARGET = 0.25  # max (fastest rotational rate) x (sub-step h), see required_n_sub
 
@@ -711,6 +784,8 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
             b_dip = _apply_dipole_field(t_xy, w_z, u)
         b = b_dip + mag.ac_field(t_mid, params.b0, params.f, _Z)
         torque = params.moment * jnp.cross(u, b)
+        if static.contact_friction:  # explicit in Omega, pair geometry frozen over the step
+            torque = torque + _contact_friction(pairs, omega, params)[1]
         omega = e * omega + (1.0 - e) * torque / params.alpha_r
         u = _rotate(u, (omega + spin_flow) * h + xs)
         return (u, omega, theta_acc + omega * h, j + 1), None
@@ -718,6 +793,8 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     init = (state.u, state.omega, jnp.zeros_like(state.omega), jnp.zeros((), state.t.dtype))
     (u, omega, theta, _), _ = jax.lax.scan(sub, init, noise)
     roll = params.alpha_s * params.radius * jnp.cross(theta, _Z)[:, :2]
+    if static.contact_friction:  # friction force of the mean Omega over the step (it is linear in Omega)
+        force = force + _contact_friction(pairs, theta / dt, params)[0][:, :2]
     if static.hydrodynamics:  # advection by the neighbours' flow over the step (mean Omega_j)
         roll = roll + params.hydro * dt * _rotlet_velocity(kern, theta / dt, params.radius)
     # linearly implicit in r for the whole velocity dr/dt = roll/dt + F(r)/alpha_t:

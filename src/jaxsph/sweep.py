@@ -27,7 +27,9 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               alpha_r_factor = 1.0, inertia_factor = 1.0 (multiplies I = 2/5 m a^2),
               kappa = 6.7e-7 (N/m, optional), noise = 0.0 (rad^2/s),
               disc_radius = "1.2 mm" (optional), hydro = 0.0 (rollers: strength of the
-              wall-rotlet hydrodynamic coupling, reduced.roller_wall_flow; > 0 switches it on)
+              wall-rotlet hydrodynamic coupling, reduced.roller_wall_flow; > 0 switches it on),
+              friction = 0.0 (rollers: tangential contact friction gamma_c / alpha_t,
+              reduced.roller_contact_friction; > 0 switches it on)
     [time]    steps_per_period = 40, n_sub = 10, n_periods = 60, window_periods = 20
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
@@ -63,7 +65,7 @@ TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is tr
 _SECTIONS = {
     "model": {"kind", "n", "seed"},
     "params": {"radius", "moment", "alpha_s", "viscosity", "alpha_t", "alpha_r", "alpha_r_factor",
-               "inertia_factor", "kappa", "noise", "disc_radius", "hydro"},
+               "inertia_factor", "kappa", "noise", "disc_radius", "hydro", "friction"},
     "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
     "grid": set(GRID_KEYS),
 }
@@ -85,6 +87,7 @@ class SweepConfig:
     kappa: Optional[float] = None
     noise: float = 0.0
     hydro: float = 0.0  # wall-rotlet coupling strength (rollers)
+    friction: float = 0.0  # contact friction gamma_c / alpha_t (rollers)
     disc_radius: Optional[float] = None
     steps_per_period: int = 40
     n_sub: int = 10
@@ -140,7 +143,7 @@ def config_from_dict(d: dict) -> SweepConfig:
         kw["moment"] = units.parse_quantity(p["moment"], "moment", "params.moment")
     if "viscosity" in p:
         kw["viscosity"] = units.parse_quantity(p["viscosity"], "viscosity", "params.viscosity")
-    for k in ("alpha_s", "alpha_r_factor", "noise", "hydro"):
+    for k in ("alpha_s", "alpha_r_factor", "noise", "hydro", "friction"):
         if k in p:
             kw[k] = _num(p[k], f"params.{k}", 0.0)
     if "inertia_factor" in p:
@@ -207,6 +210,11 @@ def build_model(cfg: SweepConfig, dtype=None):
             raise ConfigError("params.hydro: the wall-rotlet coupling is a rollers term; use 0 for spinners")
         p = p._replace(hydro=jnp.asarray(cfg.hydro, p.f.dtype))
         st = dataclasses.replace(st, hydrodynamics=True)
+    if cfg.friction > 0:
+        if cfg.kind != "rollers":
+            raise ConfigError("params.friction: the contact friction is a rollers term; use 0 for spinners")
+        p = p._replace(friction=jnp.asarray(cfg.friction, p.f.dtype))
+        st = dataclasses.replace(st, contact_friction=True)
     # every grid point shares one static (one compilation): raise n_sub so that the sub-step
     # resolves the fastest rotation of the grid (reduced.required_n_sub; under-resolved
     # sub-steps made lone rollers roll spuriously at low f / high H0)

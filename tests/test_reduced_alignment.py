@@ -1,0 +1,173 @@
+"""Tangential contact friction between reduced rollers (reduced.roller_contact_friction).
+
+Signs and conservation of the pair friction, the reciprocal wall coupling that aligns the
+rolling of side-by-side neighbours, and that the term is off by default and a zero
+coefficient reproduces the model without it. Float64.
+"""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import reduced as R
+
+A = 60e-6
+
+
+@pytest.fixture(autouse=True)
+def _float64(x64):
+    yield
+
+
+def _params(friction=10.0, **kw):
+    _, p, _ = R.rollers_scene(n=2, kappa=0.0, dtype=jnp.float64)
+    return p._replace(friction=jnp.asarray(friction, jnp.float64), **kw)
+
+
+def _pair(sep, omega_i, omega_j, d=2.0 * A):
+    n = np.asarray(sep, float) / np.linalg.norm(sep)
+    r = jnp.asarray([[0.0, 0.0], list(d * n)])
+    return r, jnp.asarray([omega_i, omega_j], jnp.float64)
+
+
+def test_pair_friction_is_a_third_law_pair_and_conserves_angular_momentum():
+    """Random rollers, some near contact: sum of forces 0; without the wall coupling the
+    total torque about the origin, sum_i (r_i x F_i + tau_i) with centres at height a, is 0
+    (forces act at the midpoints); the wall coupling adds alpha_s a z x F_i, whose sum is 0 too."""
+    rng = np.random.default_rng(3)
+    r = jnp.asarray(rng.uniform(0, 6 * A, (7, 2)))
+    omega = jnp.asarray(rng.normal(size=(7, 3)) * 300.0)
+    p = _params(friction=5.0)
+    f, tau = R.roller_contact_friction(r, omega, p, wall_coupling=False)
+    scale = float(jnp.max(jnp.abs(f)))
+    assert scale > 0
+    np.testing.assert_allclose(np.asarray(jnp.sum(f, axis=0)), 0.0, atol=1e-12 * scale)
+    r3 = R.roller_positions3(r, A)
+    total = jnp.sum(jnp.cross(r3, f) + tau, axis=0)
+    np.testing.assert_allclose(np.asarray(total), 0.0, atol=1e-10 * scale * A)
+    f2, tau2 = R.roller_contact_friction(r, omega, p)
+    np.testing.assert_allclose(np.asarray(f2), np.asarray(f), rtol=1e-14)
+    wall = tau2 - tau
+    np.testing.assert_allclose(np.asarray(wall[:, 2]), 0.0, atol=1e-14 * scale * A)
+    np.testing.assert_allclose(np.asarray(jnp.sum(wall, axis=0)), 0.0, atol=1e-10 * scale * A)
+    # friction is linear in the coefficient and vanishes with it
+    f0, t0 = R.roller_contact_friction(r, omega, _params(friction=0.0))
+    assert float(jnp.max(jnp.abs(f0))) == 0.0 and float(jnp.max(jnp.abs(t0))) == 0.0
+
+
+def test_side_by_side_antiparallel_rollers_are_pulled_towards_each_others_rolling():
+    """Side by side along y, rolling along +x and -x (Omega = +-w y): the sliding is along x,
+    F_i = -2 gamma alpha_s a w x, the contact torques about z are equal on both, and the wall
+    coupling brakes both rollings (relative rotation damped); rolling the same way: no friction."""
+    w = 200.0
+    p = _params(friction=10.0)
+    r, om = _pair([0.0, 1.0], [0.0, w, 0.0], [0.0, -w, 0.0])
+    f, tau = R.roller_contact_friction(r, om, p)
+    gamma = 10.0 * float(p.alpha_t)
+    v = 0.3 * A * w
+    np.testing.assert_allclose(np.asarray(f[0]), [-2 * gamma * v, 0.0, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(f[1]), -np.asarray(f[0]), rtol=1e-12)
+    np.testing.assert_allclose(float(tau[0, 2]), float(tau[1, 2]), rtol=1e-12)
+    assert float(tau[0, 2]) > 0  # brake on i's left (+y) side: i turns left, towards j
+    rel = jnp.dot(tau[0] - tau[1], om[0] - om[1])
+    assert float(rel) < 0
+    np.testing.assert_allclose(float(tau[0, 1]), -2 * gamma * v * 0.3 * A, rtol=1e-12)
+    r, om = _pair([0.0, 1.0], [0.0, w, 0.0], [0.0, w, 0.0])
+    f, tau = R.roller_contact_friction(r, om, p)
+    assert float(jnp.max(jnp.abs(f))) == 0.0 and float(jnp.max(jnp.abs(tau))) == 0.0
+
+
+def test_head_to_tail_friction_brakes_co_rolling_not_counter_rolling():
+    """One behind the other along x: co-rolling (both Omega = w y) surfaces slide vertically at
+    the contact at 2 a w and each is braked by the same torque -2 gamma a^2 w y;
+    counter-rolling (gear-like) ones do not slide."""
+    w = 200.0
+    p = _params(friction=10.0)
+    gamma = 10.0 * float(p.alpha_t)
+    r, om = _pair([1.0, 0.0], [0.0, w, 0.0], [0.0, w, 0.0])
+    f, tau = R.roller_contact_friction(r, om, p)
+    np.testing.assert_allclose(np.asarray(tau[0]), [0.0, -gamma * A * 2 * A * w, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(tau[1]), np.asarray(tau[0]), rtol=1e-12)
+    r, om = _pair([1.0, 0.0], [0.0, w, 0.0], [0.0, -w, 0.0])
+    f, tau = R.roller_contact_friction(r, om, p)
+    assert float(jnp.max(jnp.abs(tau))) == 0.0
+
+
+def _two_rollers(friction, omega_i, omega_j, n_steps=100):
+    """Two rollers side by side at contact along y, no field, negligible moments."""
+    s0, p, st = R.rollers_scene(n=2, f=40.0, h0_oe=0.0, kappa=0.0, moment_emu=1e-12, n_periods=1,
+                                steps_per_period=n_steps, n_sub=4, dtype=jnp.float64)
+    s0 = s0._replace(r=jnp.asarray([[0.0, 0.0], [0.0, 2.0 * A]]), u=jnp.asarray([[0.0, 0.0, 1.0]] * 2),
+                     omega=jnp.asarray([omega_i, omega_j], jnp.float64))
+    p = p._replace(friction=jnp.asarray(friction, jnp.float64))
+    st = dataclasses.replace(st, contact_friction=True, record_every=1)
+    return s0, p, st
+
+
+def test_antiparallel_rollers_at_contact_stop_sliding_and_turn_together():
+    """Omega_i = +w y, Omega_j = -w/2 y (side by side along y, rolling along +x and -x, no
+    field): the contact torques spin both up about +z (the same sense: each rolls on the other)
+    until the sliding at the contact stops, within a few steps -- faster than the wall coupling
+    aligns the rolling, which only shifts Omega_j,y/Omega_i,y from -0.5 to ~-0.48; without
+    friction nothing spins about z and the ratio stays -0.5 (equal drag decay)."""
+    w = 300.0
+    s0, p, st = _two_rollers(30.0, [0.0, w, 0.0], [0.0, -0.5 * w, 0.0])
+    _, tr = R.simulate_jit(s0, p, st)
+    om = np.asarray(tr.omega)
+    k = 10
+    np.testing.assert_allclose(om[k:, 0, 2], om[k:, 1, 2], rtol=1e-9)
+    assert np.all(om[k:, 0, 2] > 0)
+    roll = 0.3 * A * om[:, :, 1]  # rolling velocities along x
+    slip = roll[:, 0] - roll[:, 1] - A * (om[:, 0, 2] + om[:, 1, 2])  # x-slip at the contact (d ~ 2a)
+    assert np.all(np.abs(slip[k:]) < 0.05 * np.abs(roll[k:, 0] - roll[k:, 1])), slip[k:]
+    ratio = om[-1, 1, 1] / om[-1, 0, 1]
+    assert -0.49 < ratio < -0.45, ratio
+    s0, p, st = _two_rollers(0.0, [0.0, w, 0.0], [0.0, -0.5 * w, 0.0])
+    _, tr = R.simulate_jit(s0, p, st)
+    om0 = np.asarray(tr.omega)
+    np.testing.assert_allclose(om0[-1, 1, 1] / om0[-1, 0, 1], -0.5, rtol=1e-6)
+    assert np.all(np.abs(om0[:, :, 2]) < 1e-6 * w)
+
+
+def test_zero_friction_reproduces_the_model_and_it_is_off_by_default():
+    """The default static has the term off and then ignores params.friction (bit for bit);
+    contact_friction=True with friction = 0 gives the same trajectory to round-off (12 rollers,
+    50 Oe, 40 steps)."""
+    s0, p, st = R.rollers_scene(n=12, f=40.0, h0_oe=50.0, n_periods=2, steps_per_period=20, n_sub=8,
+                                dtype=jnp.float64)
+    assert not st.contact_friction and float(p.friction) == 0.0
+    base, _ = R.simulate_jit(s0, p, st)
+    on, _ = R.simulate_jit(s0, p, dataclasses.replace(st, contact_friction=True))
+    off, _ = R.simulate_jit(s0, p._replace(friction=jnp.asarray(50.0, jnp.float64)), st)
+    np.testing.assert_array_equal(np.asarray(base.r), np.asarray(off.r))
+    np.testing.assert_array_equal(np.asarray(base.omega), np.asarray(off.omega))
+    # on with a zero coefficient: the same up to round-off (XLA fuses the sums differently)
+    np.testing.assert_allclose(np.asarray(on.r), np.asarray(base.r), rtol=1e-10, atol=0)
+    np.testing.assert_allclose(np.asarray(on.omega), np.asarray(base.omega), rtol=1e-9, atol=1e-9)
+    fric, _ = R.simulate_jit(s0, p._replace(friction=jnp.asarray(50.0, jnp.float64)),
+                             dataclasses.replace(st, contact_friction=True))
+    assert np.all(np.isfinite(np.asarray(fric.r)))
+
+
+def test_friction_is_differentiable_and_vmappable():
+    """d(final positions)/d(friction) by reverse mode matches a central difference, and a vmap
+    over the coefficient equals the loop."""
+    s0, p, st = _two_rollers(10.0, [0.0, 300.0, 0.0], [50.0, -150.0, 0.0], n_steps=20)
+    s0 = s0._replace(u=jnp.asarray([[0.6, 0.0, 0.8], [0.0, 0.6, 0.8]]))
+
+    def loss(c):
+        fin, _ = R.simulate(s0, p._replace(friction=c), st)
+        return jnp.sum((fin.r - s0.r) ** 2) / A**2 + jnp.sum(fin.u[:, :2] ** 2)
+
+    g = jax.grad(loss)(jnp.asarray(10.0))
+    eps = 1e-3
+    fd = (loss(jnp.asarray(10.0 + eps)) - loss(jnp.asarray(10.0 - eps))) / (2 * eps)
+    assert abs(float(fd)) > 1e-6
+    np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
+    cs = jnp.asarray([0.0, 5.0, 20.0])
+    vm = jax.vmap(loss)(cs)
+    np.testing.assert_allclose(np.asarray(vm), [float(loss(c)) for c in cs], rtol=1e-12)
