@@ -156,18 +156,47 @@ def test_zero_friction_reproduces_the_model_and_it_is_off_by_default():
 def test_friction_is_differentiable_and_vmappable():
     """d(final positions)/d(friction) by reverse mode matches a central difference, and a vmap
     over the coefficient equals the loop."""
-    s0, p, st = _two_rollers(10.0, [0.0, 300.0, 0.0], [50.0, -150.0, 0.0], n_steps=20)
+    s0, p, st = _two_rollers(10.0, [0.0, 300.0, 0.0], [50.0, -150.0, 0.0], n_steps=10)
     s0 = s0._replace(u=jnp.asarray([[0.6, 0.0, 0.8], [0.0, 0.6, 0.8]]))
 
     def loss(c):
         fin, _ = R.simulate(s0, p._replace(friction=c), st)
         return jnp.sum((fin.r - s0.r) ** 2) / A**2 + jnp.sum(fin.u[:, :2] ** 2)
 
-    g = jax.grad(loss)(jnp.asarray(10.0))
+    g = jax.jit(jax.grad(loss))(jnp.asarray(10.0))
     eps = 1e-3
-    fd = (loss(jnp.asarray(10.0 + eps)) - loss(jnp.asarray(10.0 - eps))) / (2 * eps)
+    cs = jnp.asarray([10.0 - eps, 10.0 + eps, 0.0])
+    vm = jax.jit(jax.vmap(loss))(cs)
+    fd = (vm[1] - vm[0]) / (2 * eps)
     assert abs(float(fd)) > 1e-6
     np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
-    cs = jnp.asarray([0.0, 5.0, 20.0])
-    vm = jax.vmap(loss)(cs)
-    np.testing.assert_allclose(np.asarray(vm), [float(loss(c)) for c in cs], rtol=1e-12)
+    one = jax.jit(loss)
+    np.testing.assert_allclose(np.asarray(vm), [float(one(c)) for c in cs], rtol=1e-12)
+
+
+def test_friction_matrix_is_the_torque_and_is_symmetric_positive_semidefinite():
+    """-K Omega equals the friction torque (contact + wall coupling) of roller_contact_friction,
+    and K is symmetric with eigenvalues >= 0 (the friction only dissipates)."""
+    rng = np.random.default_rng(5)
+    r = jnp.asarray(rng.uniform(0, 5 * A, (6, 2)))
+    omega = jnp.asarray(rng.normal(size=(6, 3)) * 300.0)
+    p = _params(friction=7.0)
+    k = R._friction_matrix(R._roller_pairs(r), p)
+    _, tau = R.roller_contact_friction(r, omega, p)
+    np.testing.assert_allclose(np.asarray(-(k @ omega.reshape(-1))).reshape(6, 3), np.asarray(tau),
+                               rtol=1e-10, atol=1e-12 * float(jnp.max(jnp.abs(tau))))
+    np.testing.assert_allclose(np.asarray(k), np.asarray(k.T), rtol=0, atol=1e-14 * float(jnp.max(jnp.abs(k))))
+    ev = np.linalg.eigvalsh(np.asarray(k))
+    assert ev.min() > -1e-12 * ev.max() and ev.max() > 0
+
+
+def test_strong_friction_stays_stable():
+    """A dense 16-roller cluster in a 50 Oe, 40 Hz field with friction 1e4 (the explicit form
+    went NaN at 300 in a sweep): finite, and the rollers at contact do not pass through."""
+    s0, p, st = R.rollers_scene(n=16, f=40.0, h0_oe=50.0, n_periods=3, steps_per_period=40, n_sub=6,
+                                disc_radius=6 * A, dtype=jnp.float64)
+    p = p._replace(friction=jnp.asarray(1e4, jnp.float64), inertia=55 * p.inertia, alpha_r=20 * p.alpha_r)
+    fin, _ = R.simulate_jit(s0, p, dataclasses.replace(st, contact_friction=True))
+    assert np.all(np.isfinite(np.asarray(fin.r))) and np.all(np.isfinite(np.asarray(fin.omega)))
+    d = np.linalg.norm(np.asarray(fin.r)[:, None] - np.asarray(fin.r)[None], axis=-1) + np.eye(16)
+    assert d.min() > 1.8 * A

@@ -678,6 +678,53 @@ def _contact_friction(pairs: _Pairs, omega, params, wall_coupling=True):
     return force, torque
 
 
+def _friction_matrix(pairs: _Pairs, params):
+    """The friction as a linear map of the angular velocities: K (3N x 3N) [N m s].
+
+    The generalised force of the friction on the rotations (contact torques plus the wall
+    coupling, ``_contact_friction``'s torque) is -K Omega. With g_ij = D_ij Omega_i - D_ji Omega_j,
+    D_ij = alpha_s a [.] x z + (d_ij/2) [.] x n_ij (3 x 3), and gamma_ij P_ij the friction of the
+    contact (P = 1 - n n), K = sum over pairs of C^T gamma P C with C = [D_ij, -D_ji]:
+
+        K_ii = sum_j gamma_ij D_ij^T P_ij D_ij,     K_ij = -gamma_ij D_ij^T P_ij D_ji,
+
+    symmetric positive semi-definite: the friction's power -Omega.K.Omega = -sum gamma |P g|^2
+    is the dissipation at the contacts. (Without the wall coupling K would not be symmetric:
+    that coupling is the reciprocal partner of the rolling, as the docstring of
+    roller_contact_friction explains.)
+    """
+    n_rows = pairs.inv.shape[0]
+    dtype = pairs.inv.dtype
+    nx, ny = pairs.rhat[..., 0], pairs.rhat[..., 1]
+    arm = 0.5 / jnp.where(pairs.mask, pairs.inv, 1.0)
+    w = jnp.where(pairs.mask, (2.0 * params.radius * pairs.inv) ** CONTACT_POWER, 0.0)
+    gamma = params.friction * params.alpha_t * w
+    zero = jnp.zeros_like(nx)
+    # B w = arm (w x n) = -arm [n]x w, [n]x = [[0, 0, ny], [0, 0, -nx], [-ny, nx, 0]] (n_z = 0)
+    b = -arm[..., None, None] * jnp.stack([jnp.stack([zero, zero, ny], -1), jnp.stack([zero, zero, -nx], -1),
+                                           jnp.stack([-ny, nx, zero], -1)], -2)
+    # A w = alpha_s a (w x z) = alpha_s a (w_y, -w_x, 0)
+    a_mat = params.alpha_s * params.radius * jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype)
+    n3 = jnp.stack([nx, ny, zero], -1)
+    proj = jnp.eye(3, dtype=dtype) - n3[..., :, None] * n3[..., None, :]
+    d_ij = a_mat + b  # D_ij
+    d_ji = a_mat - b  # D_ji (n_ji = -n_ij)
+    gp = gamma[..., None, None] * proj
+    diag = jnp.sum(jnp.einsum("ijba,ijbc,ijcd->ijad", d_ij, gp, d_ij), axis=1)  # (N, 3, 3)
+    off = -jnp.einsum("ijba,ijbc,ijcd->ijad", d_ij, gp, d_ji)  # (N, N, 3, 3), zero for i = j
+    k = off + jnp.eye(n_rows, dtype=dtype)[:, :, None, None] * diag[:, None, :, :]
+    return jnp.transpose(k, (0, 2, 1, 3)).reshape(3 * n_rows, 3 * n_rows)
+
+
+def _spd_solver(a):
+    """b -> a^-1 b for a symmetric positive definite ``a``, factored once (see ``_spd_solve``)."""
+    if _lapack_may_deadlock():
+        return lambda b: jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=b, tol=1e-8, maxiter=500)[0]
+    factor = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
+    return lambda b: jax.lax.custom_linear_solve(lambda x: a @ x, b, symmetric=True,
+                                                 solve=lambda _, x: jax.scipy.linalg.cho_solve(factor, x))
+
+
 def roller_contact_friction(r, omega, params, wall_coupling=True):
     """Contact friction between touching rollers: (force (N, 3) [N], torque (N, 3) [N m]).
 
@@ -712,6 +759,13 @@ def roller_contact_friction(r, omega, params, wall_coupling=True):
       model's other forces do not carry this coupling.
     The in-plane force is added to the pair forces in the translation step. Returned torque
     includes the wall coupling when it is on.
+
+    In ``roller_step`` the friction torque is linear in Omega, -K Omega (``_friction_matrix``,
+    symmetric positive semi-definite), and is taken implicitly in each rotational sub-step,
+    (1 + (1 - E) K/alpha_r) Omega_new = E Omega + (1 - E) T_mag/alpha_r, with K factored once
+    per step (positions frozen): stable for any coefficient. Taken explicitly, as first
+    written, 64-roller sweeps (effective I x 55, alpha_r x 20, 50 Oe) went NaN for
+    params.friction >= 300 (the contact rate gamma (d/2)^2/I exceeded the sub-step).
     """
     return _contact_friction(_roller_pairs(r), omega, params, wall_coupling)
 
@@ -769,6 +823,9 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
         spin_flow = 0.5 * params.hydro * _rotlet_vorticity(kern, state.omega, params.radius)
     else:
         spin_flow = 0.0
+    if static.contact_friction:  # (1 + (1 - E) K/alpha_r), factored once per step
+        k_fr = _friction_matrix(pairs, params) * ((1.0 - e) / params.alpha_r)
+        friction_solve = _spd_solver(k_fr + jnp.eye(k_fr.shape[0], dtype=k_fr.dtype))
     if static.rotational_noise:
         noise = jnp.sqrt(2.0 * params.noise * h) * jax.random.normal(
             k_noise, (static.n_sub,) + state.u.shape, state.u.dtype)
@@ -784,9 +841,9 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
             b_dip = _apply_dipole_field(t_xy, w_z, u)
         b = b_dip + mag.ac_field(t_mid, params.b0, params.f, _Z)
         torque = params.moment * jnp.cross(u, b)
-        if static.contact_friction:  # explicit in Omega, pair geometry frozen over the step
-            torque = torque + _contact_friction(pairs, omega, params)[1]
         omega = e * omega + (1.0 - e) * torque / params.alpha_r
+        if static.contact_friction:  # friction torque -K Omega_new, implicit (roller_contact_friction)
+            omega = friction_solve(omega.reshape(-1)).reshape(omega.shape)
         u = _rotate(u, (omega + spin_flow) * h + xs)
         return (u, omega, theta_acc + omega * h, j + 1), None
 
