@@ -446,30 +446,81 @@ def _dot2(a, b):
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
-def _roller_forces(pairs: _Pairs, r, u, params, power=24):
-    """Dipole + steric + confinement forces on rollers, in-plane part (N, 2) [N].
+class _RollerPass(NamedTuple):
+    """What one step of the rollers needs from the pair geometry, from one pass over the pairs.
 
-    The dipole force on j from i (magnetics.dipole_forces) with rhat in the plane:
-    F = 3 mu0 m^2/(4 pi r^4) [(rhat.u_i) u_j + (rhat.u_j) u_i + (u_i.u_j - 5 (rhat.u_i)(rhat.u_j)) rhat],
-    in-plane part; steric force power U_H(r)/r rhat (magnetics.steric_forces).
+    force (N, 2) [N]: in-plane dipole + steric + confinement forces.
+    t_xy (2N, 2N), w_z (N, N): dipole-field matrices, B_xy = t_xy [u_x; u_y] (components in
+      blocks, x of all rollers then y), B_z = w_z u_z (see ``_dipole_field_matrices``, whose
+      t_xy interleaves the components instead).
+    k_xx, k_xy, k_yy (N, N) [N/m]: the pair-stiffness tensors of ``_pair_blocks`` as planes
+      (k_ij = [[k_xx, k_xy], [k_xy, k_yy]]_ij).
     """
-    rhat, inv = pairs.rhat, pairs.inv
-    uxy = u[:, :2]
-    ui_r = _dot2(rhat, uxy[:, None, :])  # (i, j): rhat_ij . u_i
-    uj_r = _dot2(rhat, uxy[None, :, :])
-    uiuj = _dot2(uxy[:, None, :], uxy[None, :, :]) + u[:, None, 2] * u[None, :, 2]
-    pref = jnp.where(pairs.dmask, 3.0 * (units.MU0 / (4.0 * math.pi)) * params.moment**2 * inv**4, 0.0)
-    f_dip = pref[..., None] * (ui_r[..., None] * uxy[None, :, :] + uj_r[..., None] * uxy[:, None, :]
-                               + (uiuj - 5.0 * ui_r * uj_r)[..., None] * rhat)
-    d = 2.0 * params.radius
-    u_h = mag.steric_energy_scale(params.moment, params.radius) * (d * inv) ** power
-    f_ster = jnp.where(pairs.mask, power * u_h * inv, 0.0)[..., None] * rhat
-    return jnp.sum(f_dip + f_ster, axis=0) + mag.confinement_forces(r, params.kappa)
+
+    force: jax.Array
+    t_xy: jax.Array
+    w_z: jax.Array
+    k_xx: jax.Array
+    k_xy: jax.Array
+    k_yy: jax.Array
+
+
+def _roller_pass(r, u, params, cutoff=None, power=24) -> _RollerPass:
+    """Forces, dipole-field matrices and pair stiffness of rollers in one pass over the pairs.
+
+    Same quantities as ``roller_inplane_forces``, ``_dipole_field_matrices`` and
+    ``_pair_blocks`` (tests/test_reduced_pass.py checks them against those and magnetics in
+    float64), computed from the in-plane separations as separate (N, N) x and y planes with
+    shared powers of 1/r: no (N, N, 2) or (N, N, 2, 2) intermediates, transposes or
+    interleaving reshapes, and the pair geometry is formed once per step. On CPU that took a
+    220-roller step from ~4.8 to ~2.4 ms (2 shared cores; benchmarks/README.md).
+
+    Force on i from j, e = (r_j - r_i)/|r_j - r_i|, a = e . u_i, b = e . u_j (in-plane parts),
+    F_ij = -3 mu0 m^2/(4 pi r^4) [b u_i + a u_j + (u_i . u_j - 5 a b) e] - p U_H(r)/r e
+    (magnetics.dipole_forces and steric_forces with the roles of i and j swapped).
+    """
+    n = r.shape[0]
+    x, y = r[:, 0], r[:, 1]
+    dx = x[None, :] - x[:, None]  # (i, j): r_j - r_i
+    dy = y[None, :] - y[:, None]
+    eye = jnp.eye(n, dtype=bool)
+    r2 = jnp.where(eye, 1.0, dx * dx + dy * dy)  # no 1/0 (and no NaN gradient) on the diagonal
+    inv = jnp.where(eye, 0.0, 1.0 / jnp.sqrt(r2))  # zero for i = j: every pair term below vanishes there
+    ex, ey = dx * inv, dy * inv
+    inv2 = inv * inv
+    km = units.MU0 / (4.0 * math.pi)
+    w = km * params.moment * inv2 * inv  # field scale mu0 m/(4 pi r^3)
+    wd = w if cutoff is None else jnp.where(r2 < cutoff * cutoff, w, 0.0)
+    u_h = mag.steric_energy_scale(params.moment, params.radius) * (2.0 * params.radius * inv) ** power
+    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+    a = ex * ux[:, None] + ey * uy[:, None]
+    b = ex * ux[None, :] + ey * uy[None, :]
+    uiuj = ux[:, None] * ux[None, :] + uy[:, None] * uy[None, :] + uz[:, None] * uz[None, :]
+    pref = 3.0 * params.moment * wd * inv  # 3 mu0 m^2/(4 pi r^4)
+    radial = pref * (uiuj - 5.0 * a * b) + power * u_h * inv
+    fx = -jnp.sum(pref * (b * ux[:, None] + a * ux[None, :]) + radial * ex, axis=1)
+    fy = -jnp.sum(pref * (b * uy[:, None] + a * uy[None, :]) + radial * ey, axis=1)
+    force = jnp.stack([fx, fy], axis=-1) + mag.confinement_forces(r, params.kappa)
+    # field of moment i at j: w (3 e e^T - 1) u_i, symmetric in (i, j)
+    t_xx, t_xy, t_yy = wd * (3.0 * ex * ex - 1.0), 3.0 * wd * ex * ey, wd * (3.0 * ey * ey - 1.0)
+    t = jnp.concatenate([jnp.concatenate([t_xx, t_xy], axis=1), jnp.concatenate([t_xy, t_yy], axis=1)], axis=0)
+    # stiffness k_tan (1 - e e^T) + k_rad e e^T (see _pair_blocks); the dipole part ignores the cutoff there too
+    k_tan = 12.0 * km * params.moment**2 * inv2 * inv2 * inv
+    k_d = power * (power + 1) * u_h * inv2 + k_tan  # k_rad - k_tan
+    return _RollerPass(force=force, t_xy=t, w_z=-wd, k_xx=k_tan + k_d * ex * ex, k_xy=k_d * ex * ey,
+                       k_yy=k_tan + k_d * ey * ey)
+
+
+def _apply_field_blocks(t_xy, w_z, u):
+    """Dipole field (N, 3) [T] at the rollers from moment directions u (N, 3), ``_RollerPass`` matrices."""
+    n = u.shape[0]
+    b_xy = t_xy @ jnp.concatenate([u[:, 0], u[:, 1]])
+    return jnp.stack([b_xy[:n], b_xy[n:], w_z @ u[:, 2]], axis=-1)
 
 
 def roller_inplane_forces(r, u, params, static):
     """Dipole + steric + confinement forces on rollers, in-plane part (N, 2) [N]."""
-    return _roller_forces(_roller_pairs(r, static.dipole_cutoff), r, u, params)
+    return _roller_pass(r, u, params, static.dipole_cutoff).force
 
 
 def spinner_forces(r, m, params, static):
@@ -516,19 +567,36 @@ def _implicit_displacement(pairs: _Pairs, params, dt, rhs, drag=None):
     The Cholesky solve is 4x faster than that CG even for one point and agrees with it to
     7e-6 relative (float32). Numbers scaled to O(1) (matrix / alpha_t, displacement / a).
     """
+    blocks = _pair_blocks(pairs, params)
+    return _implicit_solve((blocks[..., 0, 0], blocks[..., 0, 1], blocks[..., 1, 1]), params, dt, rhs, drag)
+
+
+def _implicit_solve(k, params, dt, rhs, drag=None):
+    """``_implicit_displacement`` with the pair stiffness given as planes k = (k_xx, k_xy, k_yy) (N, N).
+
+    The (2N x 2N) matrix is assembled with the components in blocks (x of all particles, then
+    y), from the planes directly; the solution is the same as with interleaved components.
+    """
+    k_xx, k_xy, k_yy = k
     n, dtype = rhs.shape[0], rhs.dtype
     drag = params.alpha_t if drag is None else drag
     c = dt / drag
-    blocks = c * _pair_blocks(pairs, params)  # (N, N, 2, 2), zero on the diagonal
-    diag = (1.0 + 2.0 * c * params.kappa) * jnp.eye(2, dtype=dtype) + jnp.sum(blocks, axis=1)
-    a = jnp.eye(n, dtype=dtype)[:, None, :, None] * diag[:, :, None, :] - jnp.transpose(blocks, (0, 2, 1, 3))
-    b = (rhs / (drag * params.radius)).reshape(-1)
-    a = a.reshape(2 * n, 2 * n)
+    d0 = 1.0 + 2.0 * c * params.kappa
+    d_xx, d_xy, d_yy = d0 + c * jnp.sum(k_xx, axis=1), c * jnp.sum(k_xy, axis=1), d0 + c * jnp.sum(k_yy, axis=1)
+    eye = jnp.eye(n, dtype=bool)
+    a_xx = jnp.where(eye, d_xx[:, None], -c * k_xx)  # k_ii = 0: the diagonal holds the row sums
+    a_xy = jnp.where(eye, d_xy[:, None], -c * k_xy)
+    a_yy = jnp.where(eye, d_yy[:, None], -c * k_yy)
+    a = jnp.concatenate([jnp.concatenate([a_xx, a_xy], axis=1), jnp.concatenate([a_xy, a_yy], axis=1)], axis=0)
+    bb = rhs / (drag * params.radius)
+    b = jnp.concatenate([bb[:, 0], bb[:, 1]])
     if _lapack_may_deadlock():
-        x0 = jnp.linalg.solve(diag, b.reshape(n, 2, 1))[..., 0].reshape(-1)  # Jacobi start
+        det = d_xx * d_yy - d_xy * d_xy  # Jacobi start: the 2 x 2 diagonal block of each particle
+        x0 = jnp.concatenate([(d_yy * bb[:, 0] - d_xy * bb[:, 1]) / det, (d_xx * bb[:, 1] - d_xy * bb[:, 0]) / det])
         x, _ = jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=x0, tol=1e-6, maxiter=500)
-        return x.reshape(n, 2) * params.radius
-    return _spd_solve(a, b).reshape(n, 2) * params.radius
+    else:
+        x = _spd_solve(a, b)
+    return jnp.stack([x[:n], x[n:]], axis=-1) * params.radius
 
 
 def _lapack_may_deadlock():
@@ -811,10 +879,12 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     dt = static.step_size(params.f)
     h = dt / static.n_sub
     key, k_noise = jax.random.split(state.key)
-    pairs = _roller_pairs(state.r, static.dipole_cutoff)  # positions are frozen over the step
-    t_xy, w_z = _dipole_field_matrices(pairs, params)
-    b_dip0 = _apply_dipole_field(t_xy, w_z, state.u)
-    force = _roller_forces(pairs, state.r, state.u, params)
+    # positions are frozen over the step: forces, field matrices and stiffness once per step
+    pp = _roller_pass(state.r, state.u, params, static.dipole_cutoff)
+    force = pp.force
+    b_dip0 = _apply_field_blocks(pp.t_xy, pp.w_z, state.u) if static.frozen_dipole_field else None
+    if static.hydrodynamics or static.contact_friction:
+        pairs = _roller_pairs(state.r, static.dipole_cutoff)
     e = _decay(params, h, static.overdamped)
     if static.hydrodynamics:
         kern = _rotlet_kernels(pairs, params.radius)
@@ -835,10 +905,7 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     def sub(carry, xs):
         u, omega, theta_acc, j = carry
         t_mid = state.t + (j + 0.5) * h
-        if static.frozen_dipole_field:
-            b_dip = b_dip0
-        else:
-            b_dip = _apply_dipole_field(t_xy, w_z, u)
+        b_dip = b_dip0 if static.frozen_dipole_field else _apply_field_blocks(pp.t_xy, pp.w_z, u)
         b = b_dip + mag.ac_field(t_mid, params.b0, params.f, _Z)
         torque = params.moment * jnp.cross(u, b)
         omega = e * omega + (1.0 - e) * torque / params.alpha_r
@@ -859,7 +926,7 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     # roll outside the implicit solve (as before) let a roller displaced by more than ~a/25
     # per step pass through its neighbour; a per-particle (Jacobi) K instead of L would
     # also damp the free motion of a pushing pair by alpha_t/(alpha_t + dt K).
-    r = state.r + _implicit_displacement(pairs, params, dt, params.alpha_t * roll + dt * force)
+    r = state.r + _implicit_solve((pp.k_xx, pp.k_xy, pp.k_yy), params, dt, params.alpha_t * roll + dt * force)
     return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key)
 
 

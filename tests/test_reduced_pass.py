@@ -1,0 +1,96 @@
+"""The rollers' fused per-step pair pass (reduced._roller_pass) and the block-ordered implicit
+solve (reduced._implicit_solve) against the pair sums of magnetics and the interleaved
+matrices (_dipole_field_matrices, _pair_blocks), in float64; and one roller step against a
+reference step assembled from those."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsph import magnetics as mag
+from jaxsph import reduced as R
+
+
+def _scene(n=14, seed=3):
+    # a tight disc so that several pairs are near contact (steric and stiffness terms matter)
+    s0, p, st = R.rollers_scene(n=n, disc_radius=4.5e-4, seed=seed, dtype=jnp.float64)
+    return s0, p, st
+
+
+@pytest.mark.parametrize("cutoff", [None, 3.0e-4])
+def test_pass_matches_pair_sums(x64, cutoff):
+    s0, p, _ = _scene()
+    pos3 = R.roller_positions3(s0.r, p.radius)
+    pp = jax.jit(lambda r, u: R._roller_pass(r, u, p, cutoff))(s0.r, s0.u)
+    f_ref = (mag.dipole_forces(pos3, p.moment * s0.u, cutoff)[:, :2] + mag.steric_forces(s0.r, p.moment, p.radius)
+             + mag.confinement_forces(s0.r, p.kappa))
+    np.testing.assert_allclose(pp.force, f_ref, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(f_ref))))
+    b = R._apply_field_blocks(pp.t_xy, pp.w_z, s0.u)
+    b_ref = mag.dipole_fields(pos3, p.moment * s0.u, cutoff)
+    np.testing.assert_allclose(b, b_ref, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(b_ref))))
+    blocks = R._pair_blocks(R._roller_pairs(s0.r, cutoff), p)
+    for got, ref in ((pp.k_xx, blocks[..., 0, 0]), (pp.k_xy, blocks[..., 0, 1]), (pp.k_yy, blocks[..., 1, 1])):
+        np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(blocks))))
+    np.testing.assert_allclose(blocks[..., 1, 0], blocks[..., 0, 1], rtol=0, atol=0)  # symmetric tensors
+
+
+def test_block_ordered_solve_matches_interleaved_dense_solve(x64):
+    """(alpha_t + dt (L + 2 kappa)) dr = rhs solved by _implicit_solve equals a dense LU solve of
+    the interleaved matrix built from _pair_blocks, values and d/d alpha_t."""
+    s0, p, _ = _scene()
+    pairs = R._roller_pairs(s0.r)
+    pp = R._roller_pass(s0.r, s0.u, p)
+    dt = 1.0 / (40 * 40.0)
+    rhs = dt * pp.force
+    n = s0.r.shape[0]
+
+    def dense(alpha_t):
+        q = p._replace(alpha_t=alpha_t)
+        c = dt / alpha_t
+        blocks = c * R._pair_blocks(pairs, q)
+        diag = (1 + 2 * c * q.kappa) * jnp.eye(2) + jnp.sum(blocks, axis=1)
+        a = jnp.einsum("ij,iab->iajb", jnp.eye(n), diag) - jnp.transpose(blocks, (0, 2, 1, 3))
+        x = jnp.linalg.solve(a.reshape(2 * n, 2 * n), (rhs / (alpha_t * q.radius)).reshape(-1))
+        return jnp.sum(jnp.sin(1e4 * x.reshape(n, 2) * q.radius))
+
+    def blocked(alpha_t):
+        k = (pp.k_xx, pp.k_xy, pp.k_yy)
+        return jnp.sum(jnp.sin(1e4 * R._implicit_solve(k, p._replace(alpha_t=alpha_t), dt, rhs)))
+
+    vd, gd = jax.value_and_grad(dense)(p.alpha_t)
+    vb, gb = jax.value_and_grad(blocked)(p.alpha_t)
+    assert float(vb) == pytest.approx(float(vd), rel=1e-12)
+    assert float(gb) == pytest.approx(float(gd), rel=1e-9)
+
+
+def _reference_step(state, p, st):
+    """The roller step written with the interleaved per-pair helpers (the form before the fused pass)."""
+    dt = st.step_size(p.f)
+    h = dt / st.n_sub
+    pairs = R._roller_pairs(state.r)
+    t_xy, w_z = R._dipole_field_matrices(pairs, p)
+    pos3 = R.roller_positions3(state.r, p.radius)
+    force = (mag.dipole_forces(pos3, p.moment * state.u)[:, :2] + mag.steric_forces(state.r, p.moment, p.radius)
+             + mag.confinement_forces(state.r, p.kappa))
+    e = R._decay(p, h, False)
+    u, omega, theta = state.u, state.omega, jnp.zeros_like(state.omega)
+    for j in range(st.n_sub):
+        b = R._apply_dipole_field(t_xy, w_z, u) + mag.ac_field(state.t + (j + 0.5) * h, p.b0, p.f, R._Z)
+        omega = e * omega + (1.0 - e) * p.moment * jnp.cross(u, b) / p.alpha_r
+        u = R._rotate(u, omega * h)
+        theta = theta + omega * h
+    roll = p.alpha_s * p.radius * jnp.cross(theta, R._Z)[:, :2]
+    r = state.r + R._implicit_displacement(pairs, p, dt, p.alpha_t * roll + dt * force)
+    return r, u, omega
+
+
+def test_roller_step_matches_reference_step(x64):
+    s0, p, st = _scene()
+    s0 = s0._replace(omega=jnp.asarray(np.random.default_rng(0).normal(size=s0.omega.shape) * 300.0))
+    st = R.ReducedStatic(**{**st.__dict__, "rotational_noise": False})
+    new = jax.jit(lambda s: R.roller_step(s, p, st))(s0)
+    r, u, omega = jax.jit(lambda s: _reference_step(s, p, st))(s0)
+    np.testing.assert_allclose(new.r - s0.r, r - s0.r, rtol=1e-9, atol=1e-12 * float(jnp.max(jnp.abs(r - s0.r))))
+    np.testing.assert_allclose(new.u, u, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(new.omega, omega, rtol=1e-10, atol=1e-9)
