@@ -1,5 +1,6 @@
 """Reduced (drag-equivalent) model: kinematics, signs, gradients, vmap (see reduced.py)."""
 
+import inspect
 import math
 
 import jax
@@ -272,6 +273,33 @@ def test_spinner_pair_at_rest_in_a_converging_flow(x64):
         assert np.abs(np.asarray(tr.v[-1])).max() < 1e-6
         gaps.append(sep / (2 * a))
     assert max(gaps) - min(gaps) < 1e-4, gaps
+
+
+def _head_on_restitution(spp):
+    """Two default-scene spinners (no field) with antiparallel moments side by side (attracting,
+    torque-free), released at rest 3 a apart along x: rebound/approach relative speed."""
+    s0, p, st = R.spinners_scene(2, f=50.0, h0_oe=0.0, n_periods=1, steps_per_period=spp, record_every=1, seed=0)
+    a = float(p.radius)
+    s0 = s0._replace(r=jnp.array([[-1.5 * a, 0.0], [1.5 * a, 0.0]]), phi=jnp.array([0.5 * math.pi, -0.5 * math.pi]))
+    _, tr = R.simulate_jit(s0, p, st)
+    v_rel = np.asarray(tr.v[:, 1, 0] - tr.v[:, 0, 0])  # < 0 approaching
+    sep = np.asarray(tr.r[:, 1, 0] - tr.r[:, 0, 0])
+    k = int(np.argmin(sep))
+    assert 0 < k < len(sep) - 1 and sep[-1] > sep[k]  # they collided within the period and came apart
+    return v_rel[k:].max() / -v_rel[:k].min()
+
+
+def test_spinner_collision_restitution_is_resolved(x64):
+    """Contacts are underdamped (M/alpha_t = 4 ms against a steric contact period of a few ms), so
+    how much speed a collision keeps must not depend on dt: at the scene's default resolution
+    the rebound/approach speed of a head-on collision is within 5 % of a 16x finer run. The
+    linearly implicit Euler translation used before kept 0.15 / 0.46 / 0.60 at 40 / 160 / 320
+    steps per period (0.80 at 5120), i.e. it failed this by 25 % at 320 and by 80 % at the old
+    default 40; the spinners' translational speed followed it (see spinners_scene)."""
+    spp = inspect.signature(R.spinners_scene).parameters["steps_per_period"].default
+    e, e_ref = _head_on_restitution(spp), _head_on_restitution(16 * spp)
+    assert 0.5 < e_ref < 1.0  # a real rebound, and no energy gained at contact
+    assert abs(e - e_ref) < 0.05 * e_ref, (e, e_ref)
 
 
 def test_spinners_run_with_flow_and_inertia():

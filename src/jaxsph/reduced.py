@@ -184,10 +184,12 @@ The scheme per step of length dt (field at sub-step mid-points):
   9-223 iterations, which under vmap runs every member to the slowest one; the CG is kept
   as the fallback on a CPU backend with several devices, where concurrent LAPACK calls
   hung, see ``_lapack_may_deadlock``). Spinners use the same
-  Laplacian, in a linearly implicit Euler step for their velocity relative to the flow,
-  (M/dt + alpha_t + dt (L + 2 kappa)) w = (M/dt) w_old + F (``spinner_step``; the former
-  exponential Euler with a per-particle drag alpha_t + dt K let neighbours overlap to 0.67 of
-  contact at 150 Hz, 25 Oe and go NaN).
+  Laplacian, in a linearly implicit trapezoidal step for their velocity,
+  (M/dt + alpha_t/2 + dt/4 (L + 2 kappa)) dv = F + alpha_t (V - v_old) - dt/2 (L + 2 kappa) v_old
+  (``spinner_step``: their contacts are underdamped, and the implicit Euler step used before
+  made collisions numerically inelastic, so the translational speed depended on dt; the
+  exponential Euler with a per-particle drag alpha_t + dt K before that let neighbours overlap
+  to 0.67 of contact at 150 Hz, 25 Oe and go NaN).
 """
 
 from __future__ import annotations
@@ -874,6 +876,63 @@ def required_n_sub(params, static, f, b0, target=ROTATION_STEP_TARGET):
 
 
 # ============================================================================ one step
+def _rotational_scan(t_xy, w_z, u0, omega0, noise, spin_flow, t0, h, e, b0, f, moment, alpha_r, extra=None,
+                     b_fixed=None, friction_solve=None):
+    """The rollers' ``n_sub`` rotational sub-steps (see ``roller_step``).
+
+    Returns ((u, omega, theta), us): the final moment directions and angular velocities, the
+    rotation theta = sum of omega h over the sub-steps, and us (n_sub, N, 3) the directions
+    each sub-step's torque acted on. ``extra`` (n_sub, N, 3) is added to the dipole field of
+    each sub-step (the derivative rule of ``_rotational_substeps``), ``b_fixed`` replaces it
+    (frozen field), ``friction_solve`` applies the implicit contact friction to omega.
+    """
+    def sub(carry, xs):
+        u, omega, theta_acc, j = carry
+        x, db = xs
+        b_dip = _apply_field_blocks(t_xy, w_z, u) if b_fixed is None else b_fixed
+        if db is not None:
+            b_dip = b_dip + db
+        b = b_dip + mag.ac_field(t0 + (j + 0.5) * h, b0, f, _Z)
+        torque = moment * jnp.cross(u, b)
+        omega = e * omega + (1.0 - e) * torque / alpha_r
+        if friction_solve is not None:  # friction torque -K Omega_new, implicit (roller_contact_friction)
+            omega = friction_solve(omega.reshape(-1)).reshape(omega.shape)
+        u_new = _rotate(u, (omega + spin_flow) * h + x)
+        return (u_new, omega, theta_acc + omega * h, j + 1), u
+
+    init = (u0, omega0, jnp.zeros_like(omega0), jnp.zeros((), t0.dtype))
+    (u, omega, theta, _), us = jax.lax.scan(sub, init, (noise, extra))
+    return (u, omega, theta), us
+
+
+@jax.custom_jvp
+def _rotational_substeps(t_xy, w_z, u0, omega0, noise, spin_flow, t0, h, e, b0, f, moment, alpha_r):
+    """``_rotational_scan`` (field matrices applied at every sub-step) with a derivative rule
+    that keeps the field matrices out of the sub-step loop's derivative.
+
+    Differentiated as a plain scan, reverse mode accumulates the cotangent of the loop-constant
+    (2N x 2N) and (N x N) matrices inside the loop, one outer product per sub-step; at N = 220,
+    n_sub = 10 that was about a third of a step's backward pass. Here the field's derivative
+    with respect to the matrices, dB_s = dT u_s, is formed for all sub-steps at once from the
+    primal directions u_s (one matrix product) and enters the tangent loop as an added field, so
+    its transpose is again one matrix product. Same derivative (tests/test_reduced_pass.py, float64,
+    forward and reverse mode); the price is a second primal pass over the cheap sub-steps.
+    """
+    return _rotational_scan(t_xy, w_z, u0, omega0, noise, spin_flow, t0, h, e, b0, f, moment, alpha_r)[0]
+
+
+@_rotational_substeps.defjvp
+def _rotational_substeps_jvp(primals, tangents):
+    t_xy, w_z, *rest = primals
+    dt_xy, dw_z, *drest = tangents
+    _, us = _rotational_scan(t_xy, w_z, *rest)
+    n = us.shape[-2]
+    db_xy = jnp.concatenate([us[..., 0], us[..., 1]], axis=-1) @ dt_xy.T  # (n_sub, 2N): rows (dT u_s)^T
+    db = jnp.stack([db_xy[:, :n], db_xy[:, n:], us[..., 2] @ dw_z.T], axis=-1)
+    inner = lambda extra, *a: _rotational_scan(t_xy, w_z, *a, extra=extra)[0]
+    return jax.jvp(inner, (jnp.zeros_like(db), *rest), (db, *drest))
+
+
 def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic):
     """Advance rollers by one step; returns the new state."""
     dt = static.step_size(params.f)
@@ -892,7 +951,7 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
         # neighbours' rotation at the start of the step (frozen over the sub-steps)
         spin_flow = 0.5 * params.hydro * _rotlet_vorticity(kern, state.omega, params.radius)
     else:
-        spin_flow = 0.0
+        spin_flow = jnp.zeros_like(state.omega)
     if static.contact_friction:  # (1 + (1 - E) K/alpha_r), factored once per step
         k_fr = _friction_matrix(pairs, params) * ((1.0 - e) / params.alpha_r)
         friction_solve = _spd_solver(k_fr + jnp.eye(k_fr.shape[0], dtype=k_fr.dtype))
@@ -902,20 +961,13 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     else:
         noise = jnp.zeros((static.n_sub,) + state.u.shape, state.u.dtype)
 
-    def sub(carry, xs):
-        u, omega, theta_acc, j = carry
-        t_mid = state.t + (j + 0.5) * h
-        b_dip = b_dip0 if static.frozen_dipole_field else _apply_field_blocks(pp.t_xy, pp.w_z, u)
-        b = b_dip + mag.ac_field(t_mid, params.b0, params.f, _Z)
-        torque = params.moment * jnp.cross(u, b)
-        omega = e * omega + (1.0 - e) * torque / params.alpha_r
-        if static.contact_friction:  # friction torque -K Omega_new, implicit (roller_contact_friction)
-            omega = friction_solve(omega.reshape(-1)).reshape(omega.shape)
-        u = _rotate(u, (omega + spin_flow) * h + xs)
-        return (u, omega, theta_acc + omega * h, j + 1), None
-
-    init = (state.u, state.omega, jnp.zeros_like(state.omega), jnp.zeros((), state.t.dtype))
-    (u, omega, theta, _), _ = jax.lax.scan(sub, init, noise)
+    args = (pp.t_xy, pp.w_z, state.u, state.omega, noise, spin_flow, state.t, h, e, params.b0, params.f,
+            params.moment, params.alpha_r)
+    if static.contact_friction or static.frozen_dipole_field:
+        (u, omega, theta), _ = _rotational_scan(*args, b_fixed=b_dip0,
+                                                friction_solve=friction_solve if static.contact_friction else None)
+    else:
+        u, omega, theta = _rotational_substeps(*args)
     roll = params.alpha_s * params.radius * jnp.cross(theta, _Z)[:, :2]
     if static.contact_friction:  # friction force of the mean Omega over the step (it is linear in Omega)
         force = force + _contact_friction(pairs, theta / dt, params)[0][:, :2]
@@ -965,21 +1017,37 @@ def spinner_step(state: SpinnerState, params: ReducedParams, static: ReducedStat
 
     (phi, omega, _), _ = jax.lax.scan(sub, (state.phi, state.omega, jnp.zeros((), state.t.dtype)), noise)
     v_fluid = jnp.zeros_like(state.v) if static.flow is None else static.flow(state.r, state.t)
-    # Linearly implicit Euler for M dv/dt = F(r) - alpha_t (v - V), with F(r + dt v) ~ F(r) -
-    # dt (L + 2 kappa) v, L the pair-stiffness Laplacian (as for rollers):
-    #     (M/dt + alpha_t + dt (L + 2 kappa)) v = (M/dt) v_old + alpha_t V + F.
-    # L acts on relative motion only, so a cluster advected (uniform V) or pulled as a whole is
-    # not slowed; a stiff contact stops the approach within a step; at rest, F = -alpha_t V for
-    # any dt. (Solving for v - V instead dropped dt L V: in a converging flow the contact force
-    # at rest came out (alpha_t + dt k)/alpha_t times too large, 16x at dt = 4e-4 s; the old
-    # exponential-Euler form with a Jacobi drag alpha_t + dt K_i softened the contact force by
-    # alpha_t/(dt K) ~ 1/200 against the particles' momentum and 150 Hz, 25 Oe runs went NaN;
-    # tests/test_reduced.py::test_spinner_contacts_hold_at_150_hz and
-    # ::test_spinner_pair_at_rest_in_a_converging_flow.)
-    inert = 0.0 if static.overdamped else params.mass / dt
-    rhs = inert * state.v + params.alpha_t * v_fluid + force
-    v = _implicit_displacement(pairs, params, dt, rhs, drag=inert + params.alpha_t)
-    r = state.r + v * dt
+    # Translation, M dv/dt = F(r) - alpha_t (v - V): linearly implicit trapezoidal rule with
+    # F(r + dr) ~ F(r) - (L + 2 kappa) dr, L the pair-stiffness Laplacian (as for rollers),
+    # dr = dt (v_old + v)/2, i.e. for dv = v - v_old
+    #     (M/dt + alpha_t/2 + dt/4 (L + 2 kappa)) dv = F + alpha_t (V - v_old) - dt/2 (L + 2 kappa) v_old.
+    # For a linear spring this is the trapezoidal rule, which conserves the oscillator's energy
+    # at any dt; the linearly implicit Euler step used before, (M/dt + alpha_t + dt (L + 2
+    # kappa)) v = (M/dt) v_old + alpha_t V + F, damps a contact oscillation of frequency w by
+    # 1/sqrt(1 + (w dt)^2) per step. Contacts are underdamped here (M/alpha_t = 4 ms; steric
+    # w = sqrt(2 k/M) ~ 2.6e3 1/s at contact for the default scene), so Euler made every
+    # collision numerically inelastic: the rebound/approach speed of a head-on collision was
+    # 0.15 / 0.30 / 0.46 / 0.60 / 0.69 at 40 / 80 / 160 / 320 / 640 steps per period at 50 Hz
+    # (converged 0.80-0.81), against 0.57 / 0.70 / 0.75 / 0.79 / 0.80 with this rule
+    # (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved); the ensemble's
+    # translational speed followed (see spinners_scene). L acts on relative motion only, so a
+    # cluster advected (uniform V) or pulled as a whole is not slowed; at rest (v_old = dv = 0)
+    # F = -alpha_t V for any dt (test_spinner_pair_at_rest_in_a_converging_flow). The former
+    # exponential-Euler form with a Jacobi drag alpha_t + dt K_i let 150 Hz, 25 Oe runs go NaN
+    # (test_spinner_contacts_hold_at_150_hz). Overdamped (M = 0) the implicit Euler step is
+    # kept: alpha_t dr/dt = F + alpha_t V has no velocity state to carry.
+    if static.overdamped:
+        rhs = params.alpha_t * v_fluid + force
+        v = _implicit_displacement(pairs, params, dt, rhs, drag=params.alpha_t)
+        r = state.r + v * dt
+    else:
+        blocks = _pair_blocks(pairs, params)  # (N, N, 2, 2): L v_old = sum_j k_ij (v_i - v_j)
+        lap_v = (jnp.einsum("ijab,ib->ia", blocks, state.v) - jnp.einsum("ijab,jb->ia", blocks, state.v)
+                 + 2.0 * params.kappa * state.v)
+        rhs = force + params.alpha_t * (v_fluid - state.v) - 0.5 * dt * lap_v
+        dv = _implicit_displacement(pairs, params, 0.25 * dt, rhs, drag=params.mass / dt + 0.5 * params.alpha_t)
+        v = state.v + dv
+        r = state.r + 0.5 * dt * (state.v + v)
     return SpinnerState(r=r, v=v, phi=phi, omega=omega, t=state.t + dt, key=key)
 
 
@@ -1119,7 +1187,7 @@ def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5,
 
 def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6,
                    viscosity=WATER_VISCOSITY, alpha_t=None, alpha_r=None, kappa=0.0, noise=0.0,
-                   disc_radius=None, seed=0, steps_per_period=40, n_sub=10, n_periods=20,
+                   disc_radius=None, seed=0, steps_per_period=320, n_sub=10, n_periods=20,
                    record_every=None, dtype=None):
     """2D spinners at an interface, in-plane AC field along x (paper Table I defaults).
 
@@ -1129,17 +1197,51 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     contact, mu0 2m/(4 pi d^3), is 0.22 of the 25 Oe drive (the rollers of Table II, 2e-5 emu
     at d = 120 um: 0.46 of 50 Oe). With 2e-5 emu it is 2.2x the drive: the moments lock into clusters and, measured
     (48 spinners, 50 Hz, 25 Oe, 150 periods), 2 % of them spin, against 99 % (mean spin 0.96
-    x 2 pi f, <I> = -0.14) at 2e-6 emu. Chains along the field (bond order 0.66, 1.8 bonds per
-    particle) appear at 220 Hz, not at the paper's 150 Hz (where 100 % still spin). Not
-    converged in dt (measured, 48 spinners, 50 Hz, 25 Oe, periods 50-100): the spin rate is
-    (0.95-0.96 x 2 pi f at 40-160 steps per period), the translational speed is not: mean
-    |period-mean velocity| 376 / 509 / 804 / 964 um/s at 40 / 80 / 160 / 320 steps per period
-    (seed 0; seeds 1-3: 1.4-3.5x faster at 160 than at 40; 160 and 320 agree to ~30 %, noisy).
-    Dropping the tangential dipole stiffness from the implicit step does not remove the
-    trend (seeds 0-3: 356-701 um/s at 40, 662-1177 at 160), so that is not the (whole)
-    cause; not established. The structure follows: bond order at 50 Hz 0.22 (40 steps per
-    period) vs 0.58 (160). The wire result holds at both: 150 Hz 0.08 / 0.11 (no chains),
-    220 Hz 0.71 / 0.83 (chains). Drag:
+    x 2 pi f, <I> = -0.14) at 2e-6 emu.
+
+    Resolution: 320 steps per period by default (was 40). The contacts are underdamped: the
+    Stokes time M/alpha_t = 4.0 ms is a fifth of a 50 Hz period, while the steric contact
+    oscillates at w = sqrt(2 k/M) ~ 2.6e3 1/s (k = 0.012 N/m at contact), i.e. w dt = 1.3 /
+    0.33 / 0.16 at 40 / 160 / 320 steps per period of 50 Hz. The pair's dipole force changes
+    sign as the moments turn (side by side repulsive, head to tail attractive), so contacting
+    spinners rattle, and how much energy a collision keeps sets the translational speed. The
+    linearly implicit Euler translation used before damped a contact oscillation by
+    1/sqrt(1 + (w dt)^2) per step: a head-on collision kept 0.15 / 0.46 / 0.60 of its speed at
+    40 / 160 / 320 steps per period (converged 0.80), so the ensemble speed rose with the
+    resolution; the trapezoidal step now used keeps 0.57 / 0.75 / 0.79 (see ``spinner_step``).
+    Measured (48 spinners, 50 Hz, 25 Oe, periods 50-100, seeds 0-3, mean |period-mean
+    velocity|, mean of the 4 seeds, seed spread +-20 %): trapezoidal 399 / 824 / 822 / 1049 /
+    1031 um/s at 40 / 80 / 160 / 320 / 640 steps per period (320 with 2 sub-steps: 1063);
+    the old Euler step (seeds 0-1) 307 / 342 / 752 / 963 / 1018 / 1026 at 40 ... 1280. The
+    speed is therefore converged to ~5 % at 320 (the seed spread dominates), not at 40-160.
+    Averaging the dipole force over the rotational sub-steps, or sub-stepping the rotation 8x
+    finer, changed nothing (within the seed noise); the spin rate converges earlier (0.85-0.95
+    x 2 pi f at every resolution). A lone pair shows the mode: two spinners at contact
+    (50 Hz, 25 Oe) stay bound and still (0.3-2 um/s) with Euler at 40-160 steps per period but
+    rattle to 1.3-2.7 x contact (300-430 um/s) at 320-640.
+
+    Spinners and wires (measured at 320 steps per period, 48 spinners, 100 periods, seeds 0-1,
+    fig2's numbers: mean |spin|/(2 pi f), bond order <cos 2 theta> of pairs < 2.5 a, bonds per
+    particle, last frame): 50 Hz 0.86-0.91, order 0.63-0.69, 1.3-1.6 bonds (rotating pairs and
+    clusters); 150 Hz 0.96-0.99 (every particle spins), order 0.04-0.09, 2.5-2.7 bonds (no
+    wires); 220 Hz 0.18-0.22 (rocking), order 0.79-0.81, 1.1-1.3 bonds (chains along the field).
+    A lone spinner in the uniaxial field spins (locked at one turn per period) only in a window,
+    here 100-150 Hz from most starts (8 starts, 120 periods: spinning fraction 0 / 0 / 0.12 /
+    0.75 / 1 / 1 / 0 at 25 / 50 / 75 / 100 / 125 / 150 / 175 Hz), the upper edge being where the
+    co-rotating half of the field can no longer drive the drag, f_c = m B0/(4 pi alpha_r) =
+    174 Hz (inertia: Lambda = m B0/(I w^2) = 2.0, w tau = 1.1 at 150 Hz); at 50 Hz only the
+    neighbours' fields make them spin. The paper's wires at 150 Hz need f_c below 150 Hz. Within
+    Table I that means the largest particles and the smallest moment: radius 50 um, 2e-6 emu,
+    bulk drag gives f_c = 127 Hz (lone spinner: spinning fraction 1 / 1 / 0.75 / 1 at 25 / 50 / 75 /
+    100 Hz, 0 at 125-250 Hz), but the
+    ensemble then does not chain either: 50 Hz spin 0.91-0.93 (spinners), 150 Hz spin 0.19-0.20,
+    0.38 bonds per particle, a hot gas at 1.8-1.9 mm/s; 200 Hz order 0.11-0.42; 250 Hz rocking
+    (spin 0.001) but isotropic clusters (order 0.15-0.33, 2 bonds). Half the bulk drag (a sphere
+    half immersed at the interface) doubles f_c (348 Hz at 45 um, 254 Hz at 50 um), the wrong way
+    (measured at 50 um, both drags halved: a lone spinner locks at 75-175 Hz, half the starts at
+    200 Hz; 48 spinners at 150 Hz all spin, 1.00 x 2 pi f, order 0.07); a smaller
+    radius raises it (300 Hz at 37.5 um). So no Table I setting gives wires at 150 Hz in this
+    model; the defaults stay at the experiments' 90 um particles. Drag:
     bulk Stokes values. Moments start at random in-plane angles, positions random in a disc
     (area fraction 0.2).
     """

@@ -45,7 +45,8 @@ as not available, and partial figures say "not available yet" in the table row.
 ``jaxsph sweep`` config (effective inertia and drag factors, the wall-rotlet coupling
 ``hydro``, kappa, ...), e.g. ``calibrate/sweep_rollers_hydro.toml``; the report names them.
 
-Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 200 periods,
+Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 100 periods at 320
+steps per period,
 ~1-2 min on 2 cores for the reduced figures; the full-model roller at 2 spacings per radius
 over 2 periods, minutes) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
 2000 periods, the paper's counts; the full-model roller at 3 spacings per radius over 6
@@ -77,14 +78,15 @@ class Scale:
     rollers_periods: int
     spinners_n: int
     spinners_periods: int
-    steps_per_period: int = 40
+    steps_per_period: int = 40  # rollers
     spinner_frames_per_period: int = 8  # frames per period (period means of the spin)
+    spinner_steps_per_period: int = 320  # spinners: resolves their (underdamped) contacts, see reduced.spinners_scene
     roller_n_radius: int = 2  # full-model single roller: SPH spacings per colloid radius
     roller_periods: float = 2.0  # field periods of the full-model single roller
 
 
 SCALES = {
-    "small": Scale(rollers_n=48, rollers_periods=800, spinners_n=48, spinners_periods=200),
+    "small": Scale(rollers_n=48, rollers_periods=800, spinners_n=48, spinners_periods=100),
     "paper": Scale(rollers_n=220, rollers_periods=2000, spinners_n=540, spinners_periods=2000,
                    roller_n_radius=3, roller_periods=6.0),
 }
@@ -220,9 +222,9 @@ class Runs:
             build = lambda ff, hh: R.rollers_scene(sc.rollers_n, f=ff, h0_oe=hh, n_periods=sc.rollers_periods,
                                                     steps_per_period=sc.steps_per_period, seed=self.seed)
         else:
-            every = sc.steps_per_period // sc.spinner_frames_per_period
+            every = sc.spinner_steps_per_period // sc.spinner_frames_per_period
             build = lambda ff, hh: R.spinners_scene(sc.spinners_n, f=ff, h0_oe=hh, n_periods=sc.spinners_periods,
-                                                     steps_per_period=sc.steps_per_period, record_every=every,
+                                                     steps_per_period=sc.spinner_steps_per_period, record_every=every,
                                                      seed=self.seed)
         s0, p, st = build(f, h0)
         # one n_sub for every phase of this kind (one compilation; resolves the fastest one)
