@@ -1224,7 +1224,9 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     fig2's numbers: mean |spin|/(2 pi f), bond order <cos 2 theta> of pairs < 2.5 a, bonds per
     particle, last frame): 50 Hz 0.86-0.91, order 0.63-0.69, 1.3-1.6 bonds (rotating pairs and
     clusters); 150 Hz 0.96-0.99 (every particle spins), order 0.04-0.09, 2.5-2.7 bonds (no
-    wires); 220 Hz 0.18-0.22 (rocking), order 0.79-0.81, 1.1-1.3 bonds (chains along the field).
+    wires); 220 Hz 0.18-0.22 (rocking), order 0.74-0.81, 1.1-1.3 bonds (chains along the field;
+    the runs are chaotic: round-off in the drag coefficients alone moved seed 0 from 0.81 to 0.74).
+    ``benchmarks/spinner_dt_convergence.py`` re-measures all of these.
     A lone spinner in the uniaxial field spins (locked at one turn per period) only in a window,
     here 100-150 Hz from most starts (8 starts, 120 periods: spinning fraction 0 / 0 / 0.12 /
     0.75 / 1 / 1 / 0 at 25 / 50 / 75 / 100 / 125 / 150 / 175 Hz), the upper edge being where the

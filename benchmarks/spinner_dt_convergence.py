@@ -1,0 +1,128 @@
+"""Reduced 2D spinners: how the results depend on the time step, and where they spin.
+
+Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
+
+* ``restitution`` -- two spinners, no field, antiparallel moments side by side (they attract,
+  no torque), released at rest 3 a apart: rebound / approach relative speed of the head-on
+  collision, per steps per period (float64). This is the number the translation step must
+  resolve (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved).
+* ``ensemble`` -- N spinners at f: mean |period-mean velocity| over the second half, mean
+  |period-mean spin| / (2 pi f), bond order <cos 2 theta> of pairs closer than 2.5 a and bonds
+  per particle (last frame), per seed and steps per period.
+* ``lone`` -- a lone spinner from 8 starts (4 at rest, 4 at omega = 2 pi f): fraction of starts
+  spinning at > 0.5 x 2 pi f over the second half, per frequency.
+
+    python benchmarks/spinner_dt_convergence.py restitution --spp 40 160 320 5120
+    python benchmarks/spinner_dt_convergence.py ensemble --f 50 --spp 160 320 --seeds 0 1
+    python benchmarks/spinner_dt_convergence.py lone --radius 50 --f 50 100 150 200
+
+Each ensemble point (48 spinners, 100 periods, 320 steps per period) takes 10-20 s on 2
+shared cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxsph import reduced as R  # noqa: E402
+from jaxsph import units  # noqa: E402
+
+H0 = 25.0
+
+
+def restitution(spp, f=50.0):
+    with jax.enable_x64(True):
+        s0, p, st = R.spinners_scene(2, f=f, h0_oe=0.0, n_periods=1, steps_per_period=spp, record_every=1, seed=0,
+                                     dtype=jnp.float64)
+        a = float(p.radius)
+        s0 = s0._replace(r=jnp.array([[-1.5 * a, 0.0], [1.5 * a, 0.0]]), phi=jnp.array([0.5 * math.pi, -0.5 * math.pi]))
+        _, tr = R.simulate_jit(s0, p, st)
+        v_rel = np.asarray(tr.v[:, 1, 0] - tr.v[:, 0, 0])
+        sep = np.asarray(tr.r[:, 1, 0] - tr.r[:, 0, 0])
+    k = int(np.argmin(sep))
+    return dict(spp=spp, restitution=float(v_rel[k:].max() / -v_rel[:k].min()), min_sep_over_2a=float(sep[k] / (2 * a)))
+
+
+def _bonds(r, a):
+    d = r[None] - r[:, None]
+    dist = np.linalg.norm(d, axis=-1)
+    iu = np.triu_indices(r.shape[0], 1)
+    near = dist[iu] < 2.5 * a
+    order = float(np.mean(np.cos(2 * np.arctan2(d[..., 1][iu][near], d[..., 0][iu][near])))) if near.any() else 0.0
+    return order, float(2 * near.sum() / r.shape[0])
+
+
+def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8):
+    s0, p, st = R.spinners_scene(n, f=f, h0_oe=H0, radius_um=radius_um, n_periods=periods, steps_per_period=spp,
+                                 record_every=spp // fpp, seed=seed)
+    p = p._replace(alpha_t=p.alpha_t * drag_factor, alpha_r=p.alpha_r * drag_factor)
+    st = dataclasses.replace(st, n_sub=max(st.n_sub, R.required_n_sub(p, st, f, units.oe_to_tesla(H0))))
+    t0 = time.perf_counter()
+    _, tr = R.simulate_jit(s0, p, st)
+    tr = jax.tree_util.tree_map(np.asarray, tr)
+    wall = time.perf_counter() - t0
+    om = tr.spin.reshape(periods, fpp, n).mean(axis=1)
+    rp = tr.r[fpp - 1:: fpp]
+    v = (rp[1:] - rp[:-1]) * f
+    h = periods // 2
+    order, bonds = _bonds(rp[-1], float(p.radius))
+    return dict(f=f, spp=spp, seed=seed, n_sub=st.n_sub, speed_um_s=float(np.mean(np.linalg.norm(v[h:], axis=-1)) * 1e6),
+                spin_over_2pif=float(np.mean(np.abs(om[h:])) / (2 * math.pi * f)), bond_order=order,
+                bonds_per_particle=bonds, finite=bool(np.isfinite(tr.r).all()), wall_s=wall)
+
+
+def lone(f, radius_um=45.0, drag_factor=1.0, spp=160, periods=120, n_start=8):
+    s0, p, st = R.spinners_scene(1, f=f, h0_oe=H0, radius_um=radius_um, n_periods=periods, steps_per_period=spp,
+                                 record_every=spp, seed=0)
+    p = p._replace(alpha_t=p.alpha_t * drag_factor, alpha_r=p.alpha_r * drag_factor)
+    st = dataclasses.replace(st, n_sub=max(st.n_sub, R.required_n_sub(p, st, f, units.oe_to_tesla(H0))))
+    phis = jnp.linspace(0.1, 2 * math.pi, n_start, endpoint=False)
+    om0 = jnp.concatenate([jnp.zeros(n_start // 2), jnp.full(n_start - n_start // 2, 2 * math.pi * f)])
+
+    def one(phi0, w0):
+        s = s0._replace(phi=jnp.full((1,), phi0, s0.r.dtype), omega=jnp.full((1,), w0, s0.r.dtype))
+        return R.simulate(s, p, st)[1].spin[:, 0]
+
+    spin = np.asarray(jax.jit(jax.vmap(one))(phis, om0))
+    m = np.mean(np.abs(spin[:, periods // 2:]), axis=1) / (2 * math.pi * f)
+    b0 = units.oe_to_tesla(H0)
+    w = 2 * math.pi * f
+    return dict(f=f, spinning_starts=float(np.mean(m > 0.5)), mean_spin_over_2pif=float(np.mean(m)),
+                Lambda=float(p.moment) * b0 / (float(p.inertia) * w * w), w_tau=float(p.inertia) * w / float(p.alpha_r),
+                f_c_Hz=float(p.moment) * b0 / (4 * math.pi * float(p.alpha_r)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=("restitution", "ensemble", "lone"))
+    ap.add_argument("--spp", type=int, nargs="+", default=[40, 80, 160, 320, 640])
+    ap.add_argument("--f", type=float, nargs="+", default=[50.0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--n", type=int, default=48)
+    ap.add_argument("--periods", type=int, default=100)
+    ap.add_argument("--radius", type=float, default=45.0, help="particle radius [um]")
+    ap.add_argument("--drag-factor", type=float, default=1.0, help="multiplies both bulk drag coefficients")
+    a = ap.parse_args()
+    if a.what == "restitution":
+        rows = [restitution(s) for s in a.spp]
+    elif a.what == "ensemble":
+        rows = [ensemble(f, s, seed, a.n, a.periods, a.radius, a.drag_factor) for seed in a.seeds for f in a.f for s in a.spp]
+    else:
+        rows = [lone(f, a.radius, a.drag_factor) for f in a.f]
+    print(json.dumps(dict(benchmark="spinner_dt_convergence", what=a.what, radius_um=a.radius,
+                          drag_factor=a.drag_factor, rows=rows), indent=1))
+
+
+if __name__ == "__main__":
+    main()
