@@ -63,8 +63,9 @@ def _bonds(r, a):
     return order, float(2 * near.sum() / r.shape[0])
 
 
-def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8):
-    s0, p, st = R.spinners_scene(n, f=f, h0_oe=H0, radius_um=radius_um, n_periods=periods, steps_per_period=spp,
+def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8, moment_emu=2e-6):
+    s0, p, st = R.spinners_scene(n, f=f, h0_oe=H0, radius_um=radius_um, moment_emu=moment_emu, n_periods=periods,
+                                 steps_per_period=spp,
                                  record_every=spp // fpp, seed=seed)
     p = p._replace(alpha_t=p.alpha_t * drag_factor, alpha_r=p.alpha_r * drag_factor)
     st = dataclasses.replace(st, n_sub=max(st.n_sub, R.required_n_sub(p, st, f, units.oe_to_tesla(H0))))
@@ -82,8 +83,9 @@ def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, f
                 bonds_per_particle=bonds, finite=bool(np.isfinite(tr.r).all()), wall_s=wall)
 
 
-def lone(f, radius_um=45.0, drag_factor=1.0, spp=160, periods=120, n_start=8):
-    s0, p, st = R.spinners_scene(1, f=f, h0_oe=H0, radius_um=radius_um, n_periods=periods, steps_per_period=spp,
+def lone(f, radius_um=45.0, drag_factor=1.0, spp=160, periods=120, n_start=8, moment_emu=2e-6):
+    s0, p, st = R.spinners_scene(1, f=f, h0_oe=H0, radius_um=radius_um, moment_emu=moment_emu, n_periods=periods,
+                                 steps_per_period=spp,
                                  record_every=spp, seed=0)
     p = p._replace(alpha_t=p.alpha_t * drag_factor, alpha_r=p.alpha_r * drag_factor)
     st = dataclasses.replace(st, n_sub=max(st.n_sub, R.required_n_sub(p, st, f, units.oe_to_tesla(H0))))
@@ -112,15 +114,17 @@ def main():
     ap.add_argument("--n", type=int, default=48)
     ap.add_argument("--periods", type=int, default=100)
     ap.add_argument("--radius", type=float, default=45.0, help="particle radius [um]")
+    ap.add_argument("--moment", type=float, default=2e-6, help="magnetic moment [emu]")
     ap.add_argument("--drag-factor", type=float, default=1.0, help="multiplies both bulk drag coefficients")
     a = ap.parse_args()
     if a.what == "restitution":
         rows = [restitution(s) for s in a.spp]
     elif a.what == "ensemble":
-        rows = [ensemble(f, s, seed, a.n, a.periods, a.radius, a.drag_factor) for seed in a.seeds for f in a.f for s in a.spp]
+        rows = [ensemble(f, s, seed, a.n, a.periods, a.radius, a.drag_factor, moment_emu=a.moment)
+                for seed in a.seeds for f in a.f for s in a.spp]
     else:
-        rows = [lone(f, a.radius, a.drag_factor) for f in a.f]
-    print(json.dumps(dict(benchmark="spinner_dt_convergence", what=a.what, radius_um=a.radius,
+        rows = [lone(f, a.radius, a.drag_factor, moment_emu=a.moment) for f in a.f]
+    print(json.dumps(dict(benchmark="spinner_dt_convergence", what=a.what, radius_um=a.radius, moment_emu=a.moment,
                           drag_factor=a.drag_factor, rows=rows), indent=1))
 
 

@@ -1214,11 +1214,18 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     1031 um/s at 40 / 80 / 160 / 320 / 640 steps per period (320 with 2 sub-steps: 1063);
     the old Euler step (seeds 0-1) 307 / 342 / 752 / 963 / 1018 / 1026 at 40 ... 1280. The
     speed is therefore converged to ~5 % at 320 (the seed spread dominates), not at 40-160.
-    Averaging the dipole force over the rotational sub-steps, or sub-stepping the rotation 8x
-    finer, changed nothing (within the seed noise); the spin rate converges earlier (0.85-0.95
-    x 2 pi f at every resolution). A lone pair shows the mode: two spinners at contact
-    (50 Hz, 25 Oe) stay bound and still (0.3-2 um/s) with Euler at 40-160 steps per period but
-    rattle to 1.3-2.7 x contact (300-430 um/s) at 320-640.
+    Averaging the dipole force over the rotational sub-steps, or sub-stepping the rotation
+    8x finer, changed nothing (within the seed noise); the spin rate moves less (mean
+    |period-mean spin| 0.94-0.98 x 2 pi f at 40, 0.85-0.91 at 320 and 640, seeds 0-3). A
+    lone pair shows the mode: two spinners at contact (50 Hz, 25 Oe) stay bound and still
+    (0.3-2 um/s) with Euler at 40-160 steps per period but rattle to 1.3-2.7 x contact
+    (300-430 um/s) at 320-640. Missing physics, not numerics: the converged rebound (0.80)
+    has only the bulk drag to lose speed to; real colloids in water at Stokes numbers
+    M v/(alpha_t a) ~ 0.1-1 hardly rebound (lubrication: no rebound below St ~ 10; Davis,
+    Serayssol & Hinch 1986; Joseph et al. 2001). A prototype normal squeeze-film pair drag
+    3 pi mu a^2/(2 h) (h = gap, floored at 0.01 a, zero beyond h = a, in the implicit
+    matrix; not in this code) gave a rebound of 0.09-0.10 at 40-2560 steps per period, but
+    left the spin unchanged (150 Hz: 0.98 x 2 pi f, no wires).
 
     Spinners and wires (measured at 320 steps per period, 48 spinners, 100 periods, seeds 0-1,
     fig2's numbers: mean |spin|/(2 pi f), bond order <cos 2 theta> of pairs < 2.5 a, bonds per
@@ -1243,7 +1250,10 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     (measured at 50 um, both drags halved: a lone spinner locks at 75-175 Hz, half the starts at
     200 Hz; 48 spinners at 150 Hz all spin, 1.00 x 2 pi f, order 0.07); a smaller
     radius raises it (300 Hz at 37.5 um). So no Table I setting gives wires at 150 Hz in this
-    model; the defaults stay at the experiments' 90 um particles. Drag:
+    model; the defaults stay at the experiments' 90 um particles. Larger moments inside Table I
+    make it worse at 320 steps per period (45 um, seed 0): 4e-6 and 8e-6 emu give a gas that
+    flies apart (5-8 mm/s, < 0.5 bonds per particle at 50 and 150 Hz; their contact frequencies
+    are 2-4x higher, so these runs are not resolved either). Drag:
     bulk Stokes values. Moments start at random in-plane angles, positions random in a disc
     (area fraction 0.2).
     """
