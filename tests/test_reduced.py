@@ -302,6 +302,27 @@ def test_spinner_collision_restitution_is_resolved(x64):
     assert abs(e - e_ref) < 0.05 * e_ref, (e, e_ref)
 
 
+def test_spinner_gradient_matches_finite_differences(x64):
+    """d loss/d params through the spinner step (trapezoidal translation, implicit solve) agrees
+    with central finite differences: 4 spinners in contact range, 50 Hz, 25 Oe, 2 periods."""
+    s0, p, st = R.spinners_scene(4, f=50.0, h0_oe=25.0, n_periods=2, steps_per_period=40, n_sub=4,
+                                 disc_radius=200e-6, seed=1, record_every=20)
+
+    def loss(params):
+        _, tr = R.simulate(s0, params, st)
+        return jnp.sum(tr.r[-1] * jnp.array([1.0, 2.0])) * 1e6 + 1e-3 * jnp.sum(tr.spin[-1])
+
+    g = jax.jit(jax.grad(loss))(p)
+    lf = jax.jit(loss)
+    for name in ("alpha_t", "mass", "moment", "alpha_r"):
+        x = getattr(p, name)
+        hstep = 1e-5 * x
+        fd = float((lf(p._replace(**{name: x + hstep})) - lf(p._replace(**{name: x - hstep}))) / (2 * hstep))
+        ad = float(getattr(g, name))
+        assert abs(ad) > 0, name
+        assert ad == pytest.approx(fd, rel=1e-4), (name, ad, fd)
+
+
 def test_spinners_run_with_flow_and_inertia():
     s0, p, st = R.spinners_scene(n=12, n_periods=3, seed=2)
     flow = lambda r, t: jnp.stack([-r[:, 1], r[:, 0]], axis=-1) * 1.0  # solid-body rotation 1 rad/s
