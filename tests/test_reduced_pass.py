@@ -94,3 +94,33 @@ def test_roller_step_matches_reference_step(x64):
     np.testing.assert_allclose(new.r - s0.r, r - s0.r, rtol=1e-9, atol=1e-12 * float(jnp.max(jnp.abs(r - s0.r))))
     np.testing.assert_allclose(new.u, u, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(new.omega, omega, rtol=1e-10, atol=1e-9)
+
+
+def test_roller_step_derivatives_match_reference_step(x64):
+    """The custom derivative rule of the rotational sub-steps (reduced._rotational_substeps):
+    reverse- and forward-mode derivatives of one step with respect to parameters and state
+    equal those of the plain reference step."""
+    s0, p, st = _scene(n=10, seed=5)
+    st = R.ReducedStatic(**{**st.__dict__, "rotational_noise": False})
+    rng = np.random.default_rng(1)
+    w_r, w_u, w_o = (jnp.asarray(rng.normal(size=s0.u.shape[:1] + (k,))) for k in (2, 3, 3))
+    om0 = jnp.asarray(rng.normal(size=s0.omega.shape) * 300.0)
+    names = ("alpha_s", "alpha_t", "alpha_r", "b0", "moment", "f")
+
+    def loss(step, theta, r0):
+        q = p._replace(**theta)
+        r, u, omega = step(s0._replace(r=r0, omega=om0), q)
+        return (jnp.sum(w_r * (r - r0)) / q.radius + jnp.sum(w_u * u) + 1e-3 * jnp.sum(w_o * omega))
+
+    new = lambda s, q: (lambda o: (o.r, o.u, o.omega))(R.roller_step(s, q, st))
+    ref = lambda s, q: _reference_step(s, q, st)
+    theta = {k: getattr(p, k) for k in names}
+    g_new = jax.jit(jax.grad(lambda th, r0: loss(new, th, r0), argnums=(0, 1)))(theta, s0.r)
+    g_ref = jax.jit(jax.grad(lambda th, r0: loss(ref, th, r0), argnums=(0, 1)))(theta, s0.r)
+    for k in names:
+        assert float(g_new[0][k]) == pytest.approx(float(g_ref[0][k]), rel=1e-8), k
+    np.testing.assert_allclose(g_new[1], g_ref[1], rtol=1e-8, atol=1e-8 * float(jnp.max(jnp.abs(g_ref[1]))))
+    # forward mode (calibration.gauss_newton uses jacfwd)
+    j_new = jax.jit(jax.jacfwd(lambda th: loss(new, th, s0.r)))(theta)
+    for k in names:
+        assert float(j_new[k]) == pytest.approx(float(g_ref[0][k]), rel=1e-8), k
