@@ -200,3 +200,59 @@ def test_strong_friction_stays_stable():
     assert np.all(np.isfinite(np.asarray(fin.r))) and np.all(np.isfinite(np.asarray(fin.omega)))
     d = np.linalg.norm(np.asarray(fin.r)[:, None] - np.asarray(fin.r)[None], axis=-1) + np.eye(16)
     assert d.min() > 1.8 * A
+
+
+
+def test_sweep_config_switches_the_friction_on_for_rollers_only():
+    """params.friction > 0 sets params.friction and static.contact_friction; 0 leaves them off;
+    spinners refuse it; a negative value is a ConfigError."""
+    import os
+
+    from jaxsph import sweep as S
+    from jaxsph.errors import ConfigError
+
+    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_alignment.toml"))
+    cfg = dataclasses.replace(cfg, n=4, n_periods=2, window_periods=1, f=(40.0,), H0=(50.0,))
+    _, p, st = S.build_model(cfg)
+    assert st.contact_friction and float(p.friction) == 10.0
+    _, p, st = S.build_model(dataclasses.replace(cfg, friction=0.0))
+    assert not st.contact_friction and float(p.friction) == 0.0
+    with pytest.raises(ConfigError, match="friction"):
+        S.build_model(dataclasses.replace(cfg, kind="spinners", hydro=0.0))
+    with pytest.raises(ConfigError, match="friction"):
+        S.config_from_dict({"params": {"friction": -1.0}})
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "contact friction (calibrate/sweep_rollers_alignment.toml: friction = 10 on the hydro config) gives no "
+    "gas -> flock -> vortex order. Measured (N = 64, 150 periods, last 50, n_sub = 6; rows f = 10, 25, 40, "
+    "60 Hz, columns H0 = 30, 50, 60, 75 Oe): |phi_R| = [[0.98, 0.49, 0.35, 0.34], [1.00, 0.57, 0.29, 0.20], "
+    "[0.25, 0.57, 0.23, 0.34], [1.00, 0.98, 0.17, 0.25]], speed at 50 Oe 0.11, 0.32, 0.21, 0.28 mm/s "
+    "(2.5-5 mm/s without friction at 40-60 Hz): the friction brakes co-rolling rollers in contact "
+    "(vertical sliding at the contact, gear-like), so the ordered states are slowly turning arrested clusters; "
+    "at 60-75 Oe the rollers keep moving (1.8-4.4 mm/s) and do not order (|phi_R| 0.17-0.34); no gas at 10 Hz"))
+def test_rollers_phase_order_alignment_4x4():
+    """The acceptance of the issue at 50 Oe with contact friction: gas at 10 Hz (|phi_R| < 0.1 with the
+    rollers moving, speed > 0.2 mm/s), flocking at 25 or 40 Hz (0.1 < |phi_R| < 0.4, polar order > 0.2),
+    and a vortex of moving rollers (|phi_R| > 0.8 and speed > 1 mm/s) at a higher frequency than the
+    flock. The old model (friction 0, test_sweep.py::test_rollers_phase_order_hydro_4x4) fails it too.
+    4x4 grid compiled once, N = 64, 150 periods (~2 min on 2 cores)."""
+    import os
+
+    from jaxsph import sweep as S
+
+    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_alignment.toml"))
+    with jax.enable_x64(False):
+        s0, base, st = S.build_model(cfg)
+        assert st.contact_friction and st.hydrodynamics and float(base.friction) == 10.0
+        n_window = cfg.window_periods * cfg.steps_per_period // st.every
+        m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)
+    assert cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
+    phi, polar, speed = m["phi_R"][:, 1], m["polar"][:, 1], m["speed"][:, 1]
+    gas = phi[0] < 0.1 and speed[0] > 0.2e-3
+    flocks = [i for i in (1, 2) if 0.1 < phi[i] < 0.4 and polar[i] > 0.2]
+    vortex = bool(flocks) and any(phi[i] > 0.8 and speed[i] > 1e-3 for i in range(flocks[0] + 1, 4))
+    assert gas and flocks and vortex, (f"gas {gas}, flocking at {[cfg.f[i] for i in flocks]} Hz, vortex {vortex}: "
+                                       f"|phi_R| = {np.array2string(m['phi_R'], precision=3)}, speed [mm/s] = "
+                                       f"{np.array2string(1e3 * m['speed'], precision=2)}")

@@ -836,6 +836,23 @@ def roller_contact_friction(r, omega, params, wall_coupling=True):
     per step (positions frozen): stable for any coefficient. Taken explicitly, as first
     written, 64-roller sweeps (effective I x 55, alpha_r x 20, 50 Oe) went NaN for
     params.friction >= 300 (the contact rate gamma (d/2)^2/I exceeded the sub-step).
+
+    Measured (issue 4/5; N = 64, 150 periods, last 50, 50 Oe, f = 10, 25, 40, 60 Hz): no gas ->
+    flock -> vortex order for any coefficient tried. On calibrate/sweep_rollers_hydro.toml
+    (|phi_R| = 0.53, 0.32, 0.38, 0.18 at 0.2-5.3 mm/s without friction) friction = 3 changes
+    little; 7-30 give |phi_R| 0.7-1.0 at 60 Hz (seeds 0-2, also over 300 periods) but the
+    rollers nearly stop, 0.02-1.0 mm/s against 5.3 without friction: the braking of co-rolling
+    neighbours in contact (second part above) arrests the clusters, which then turn slowly as a
+    whole; 10 Hz is never a gas (|phi_R| 0.37-0.64). At 60-75 Oe and friction 10 the rollers
+    keep moving and do not order (|phi_R| 0.17-0.35); at 60 Oe and friction 30 |phi_R| rises
+    with f (0.39, 0.64, 0.78, 0.93) but at 0.14-0.49 mm/s. On
+    calibrate/sweep_rollers_phases.toml (lens trap, no hydrodynamics) friction 30-1000 raises
+    the polar order (0.3-0.8) but cuts the speed from ~2 to 0.07-1.3 mm/s, no vortex (|phi_R| <=
+    0.59). Exploratory variants (not in the code): without the vertical sliding the speed is
+    kept but order appears at 10-25 Hz only (|phi_R| 0.56-0.95) and not at 40-60 Hz (0.15-0.48);
+    with the rolling-velocity (wall coupling) part alone, |phi_R| <= 0.57 at 40-60 Hz, 50 Oe.
+    The 4x4 grid of calibrate/sweep_rollers_alignment.toml (friction 10):
+    tests/test_reduced_alignment.py::test_rollers_phase_order_alignment_4x4 (strict xfail).
     """
     return _contact_friction(_roller_pairs(r), omega, params, wall_coupling)
 
