@@ -129,7 +129,10 @@ Known limits (measured, see the report of issue 4)
   kappa x 1-3, c_h = 1-2, 150 periods) does not change that (|phi_R| = 0.10-0.22). Kaiser et al. (2017) report that hydrodynamic interactions do not
   change their phases qualitatively and name collisional velocity alignment and heading noise
   from particle imperfections as the ingredients; this model's collisions (central steric +
-  dipole forces, no contact friction) have no velocity alignment.
+  dipole forces, no contact friction) have no velocity alignment. The optional contact friction
+  (``static.contact_friction``, roller_contact_friction) adds sliding friction between touching
+  rollers; measured there: it brakes co-rolling neighbours and arrests the clusters (|phi_R| up
+  to ~1 at 60 Hz at 0.02-1 mm/s) rather than giving the gas -> flock -> vortex order.
 * The dynamics are chaotic: d loss/d params through a window of P periods grows roughly
   10x per period at 10 Oe (8 rollers), and overflows float32 within ~10 periods for 220
   rollers. Calibrate on many short windows (a few periods each), not one long one.
