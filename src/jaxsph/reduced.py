@@ -214,6 +214,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg  # noqa: F401  (cho_factor, cho_solve)
 import jax.scipy.sparse.linalg  # noqa: F401  (cg, the multi-device CPU fallback)
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from jaxsph import magnetics as mag
 from jaxsph import units
@@ -294,8 +295,12 @@ class ReducedStatic:
     checkpoint: wrap each record interval in ``jax.checkpoint`` (reverse-mode memory ~
       one interval of steps instead of all of them).
     checkpoint_steps: with ``checkpoint``, also wrap each step (nested remat): inside an
-      interval reverse mode then keeps only the step states, not every step's pair and
-      field matrices (~5 MB per step at N = 220), at the cost of one more forward pass.
+      interval reverse mode then keeps only the step states and the implicit step's Cholesky
+      factor, not every step's (N, N) pair planes and field matrices (several MB per step at
+      N = 220), at the cost of one more forward pass less the factorisation. Measured (N = 220,
+      25-step intervals, 2 shared cores, load ~3): gradient 10.0 ms a step against 14.1 ms with the interval
+      checkpoint alone (storing and re-reading those residuals costs more than recomputing
+      them) and 12.5 ms with the factor recomputed too; the forward step is 2.5 ms.
     dipole_cutoff: optional pair cutoff [m] for dipole sums (None = all pairs).
     flow: optional V(r, t) -> (N, 2) fluid velocity for spinners (hashable callable).
     frozen_dipole_field: True freezes the other particles' dipole field over
@@ -616,6 +621,9 @@ def _lapack_may_deadlock():
     return jax.default_backend() == "cpu" and jax.device_count() > 1
 
 
+IMPLICIT_FACTOR = "reduced_implicit_factor"  # checkpoint_name of the implicit step's Cholesky factor
+
+
 def _spd_solve(a, b):
     """x = a^-1 b for a symmetric positive definite ``a`` (Cholesky), implicitly differentiated.
 
@@ -624,7 +632,8 @@ def _spd_solve(a, b):
     factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
     made the gradient of a 64 x 64 solve ~700x its forward cost on CPU.
     """
-    factor = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
+    c, lower = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
+    factor = (checkpoint_name(c, IMPLICIT_FACTOR), lower)  # kept by simulate's per-step remat policy
     return jax.lax.custom_linear_solve(lambda x: a @ x, b, solve=lambda _, x: jax.scipy.linalg.cho_solve(factor, x),
                                        symmetric=True)
 
@@ -1097,7 +1106,9 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
     every = static.every
     one_step = lambda s: step(s, params, static)
     if static.checkpoint and static.checkpoint_steps:
-        one_step = jax.checkpoint(one_step)
+        # keep the Cholesky factor of the implicit step (N = 220: 0.8 MB a step, ~1 ms to
+        # recompute); everything else of the step is recomputed in its backward pass
+        one_step = jax.checkpoint(one_step, policy=jax.checkpoint_policies.save_only_these_names(IMPLICIT_FACTOR))
 
     def interval(state, _):
         start = state
