@@ -735,6 +735,9 @@ class Forward:
         fits_noise = any(s.name == "noise" for s in camp.specs)
         self.static = dataclasses.replace(static, n_steps=n_per * spp, record_every=spp // fpp,
                                           checkpoint=bool(w["checkpoint"]),
+                                          # nested per-step remat keeping only the Cholesky factor:
+                                          # 10.0 vs 14.1 ms a gradient step at N = 220 (ReducedStatic)
+                                          checkpoint_steps=bool(w["checkpoint"]),
                                           rotational_noise=static.rotational_noise or fits_noise)
         self.n_relax = w["relax_periods"] * fpp
         self.kind = camp.data["kind"]
