@@ -5,7 +5,8 @@ Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
 * ``restitution`` -- two spinners, no field, antiparallel moments side by side (they attract,
   no torque), released at rest 3 a apart: rebound / approach relative speed of the head-on
   collision, per steps per period (float64). This is the number the translation step must
-  resolve (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved).
+  resolve (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved): 0.81
+  converged without the squeeze film (--no-lubrication), 0.087 with it (the default).
 * ``ensemble`` -- N spinners at f: mean |period-mean velocity| over the second half, mean
   |period-mean spin| / (2 pi f), bond order <cos 2 theta> of pairs closer than 2.5 a and bonds
   per particle (last frame), per seed and steps per period.
@@ -15,6 +16,7 @@ Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
     python benchmarks/spinner_dt_convergence.py restitution --spp 40 160 320 5120
     python benchmarks/spinner_dt_convergence.py ensemble --f 50 --spp 160 320 --seeds 0 1
     python benchmarks/spinner_dt_convergence.py lone --radius 50 --f 50 100 150 200
+    python benchmarks/spinner_dt_convergence.py ensemble --f 150 --spp 320 --no-lubrication
 
 Each ensemble point (48 spinners, 100 periods, 320 steps per period) takes 10-20 s on 2
 shared cores.
@@ -41,10 +43,10 @@ from jaxsph import units  # noqa: E402
 H0 = 25.0
 
 
-def restitution(spp, f=50.0):
+def restitution(spp, f=50.0, lubrication=True):
     with jax.enable_x64(True):
         s0, p, st = R.spinners_scene(2, f=f, h0_oe=0.0, n_periods=1, steps_per_period=spp, record_every=1, seed=0,
-                                     dtype=jnp.float64)
+                                     lubrication=lubrication, dtype=jnp.float64)
         a = float(p.radius)
         s0 = s0._replace(r=jnp.array([[-1.5 * a, 0.0], [1.5 * a, 0.0]]), phi=jnp.array([0.5 * math.pi, -0.5 * math.pi]))
         _, tr = R.simulate_jit(s0, p, st)
@@ -63,9 +65,10 @@ def _bonds(r, a):
     return order, float(2 * near.sum() / r.shape[0])
 
 
-def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8, moment_emu=2e-6):
+def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8, moment_emu=2e-6,
+             lubrication=True):
     s0, p, st = R.spinners_scene(n, f=f, h0_oe=H0, radius_um=radius_um, moment_emu=moment_emu, n_periods=periods,
-                                 steps_per_period=spp,
+                                 steps_per_period=spp, lubrication=lubrication,
                                  record_every=spp // fpp, seed=seed)
     p = p._replace(alpha_t=p.alpha_t * drag_factor, alpha_r=p.alpha_r * drag_factor)
     st = dataclasses.replace(st, n_sub=max(st.n_sub, R.required_n_sub(p, st, f, units.oe_to_tesla(H0))))
@@ -116,16 +119,19 @@ def main():
     ap.add_argument("--radius", type=float, default=45.0, help="particle radius [um]")
     ap.add_argument("--moment", type=float, default=2e-6, help="magnetic moment [emu]")
     ap.add_argument("--drag-factor", type=float, default=1.0, help="multiplies both bulk drag coefficients")
+    ap.add_argument("--no-lubrication", action="store_true",
+                    help="switch off the squeeze-film pair drag (reduced.spinner_lubrication; on by default)")
     a = ap.parse_args()
+    lub = not a.no_lubrication
     if a.what == "restitution":
-        rows = [restitution(s) for s in a.spp]
+        rows = [restitution(s, lubrication=lub) for s in a.spp]
     elif a.what == "ensemble":
-        rows = [ensemble(f, s, seed, a.n, a.periods, a.radius, a.drag_factor, moment_emu=a.moment)
+        rows = [ensemble(f, s, seed, a.n, a.periods, a.radius, a.drag_factor, moment_emu=a.moment, lubrication=lub)
                 for seed in a.seeds for f in a.f for s in a.spp]
     else:
         rows = [lone(f, a.radius, a.drag_factor, moment_emu=a.moment) for f in a.f]
     print(json.dumps(dict(benchmark="spinner_dt_convergence", what=a.what, radius_um=a.radius, moment_emu=a.moment,
-                          drag_factor=a.drag_factor, rows=rows), indent=1))
+                          drag_factor=a.drag_factor, lubrication=lub, rows=rows), indent=1))
 
 
 if __name__ == "__main__":

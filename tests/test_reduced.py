@@ -275,10 +275,11 @@ def test_spinner_pair_at_rest_in_a_converging_flow(x64):
     assert max(gaps) - min(gaps) < 1e-4, gaps
 
 
-def _head_on_restitution(spp):
+def _head_on_restitution(spp, lubrication=True):
     """Two default-scene spinners (no field) with antiparallel moments side by side (attracting,
     torque-free), released at rest 3 a apart along x: rebound/approach relative speed."""
-    s0, p, st = R.spinners_scene(2, f=50.0, h0_oe=0.0, n_periods=1, steps_per_period=spp, record_every=1, seed=0)
+    s0, p, st = R.spinners_scene(2, f=50.0, h0_oe=0.0, n_periods=1, steps_per_period=spp, record_every=1, seed=0,
+                                 lubrication=lubrication)
     a = float(p.radius)
     s0 = s0._replace(r=jnp.array([[-1.5 * a, 0.0], [1.5 * a, 0.0]]), phi=jnp.array([0.5 * math.pi, -0.5 * math.pi]))
     _, tr = R.simulate_jit(s0, p, st)
@@ -292,18 +293,73 @@ def _head_on_restitution(spp):
 def test_spinner_collision_restitution_is_resolved(x64):
     """Contacts are underdamped (M/alpha_t = 4 ms against a steric contact period of a few ms), so
     how much speed a collision keeps must not depend on dt: at the scene's default resolution
-    the rebound/approach speed of a head-on collision is within 5 % of a 16x finer run. The
-    linearly implicit Euler translation used before kept 0.15 / 0.46 / 0.60 at 40 / 160 / 320
-    steps per period (0.80 at 5120), i.e. it failed this by 25 % at 320 and by 80 % at the old
-    default 40; the spinners' translational speed followed it (see spinners_scene)."""
+    the rebound/approach speed of a head-on collision is within 5 % of a 16x finer run, with
+    and without the squeeze-film drag. Without it (bulk drag the only loss) the converged
+    rebound is 0.81; the linearly implicit Euler translation used before kept 0.15 / 0.46 /
+    0.60 of it at 40 / 160 / 320 steps per period, i.e. it failed this by 25 % at 320 and by
+    80 % at the old default 40; the spinners' translational speed followed it (see
+    spinners_scene)."""
     spp = inspect.signature(R.spinners_scene).parameters["steps_per_period"].default
-    e, e_ref = _head_on_restitution(spp), _head_on_restitution(16 * spp)
+    e, e_ref = _head_on_restitution(spp, lubrication=False), _head_on_restitution(16 * spp, lubrication=False)
     assert 0.5 < e_ref < 1.0  # a real rebound, and no energy gained at contact
     assert abs(e - e_ref) < 0.05 * e_ref, (e, e_ref)
+    e_lub, e_lub_ref = _head_on_restitution(spp), _head_on_restitution(16 * spp)
+    assert abs(e_lub - e_lub_ref) < 0.05 * e_lub_ref, (e_lub, e_lub_ref)
+
+
+def test_spinner_lubrication_damps_the_rebound(x64):
+    """With the squeeze-film drag (the scene's default) a head-on collision in water keeps
+    < 0.2 of its approach speed (measured 0.087 at 320 and 5120 steps per period, 0.101 at 40;
+    the film stops the pair at a gap of 0.04 a), against ~0.8 with the bulk drag alone (0.78 at
+    320, 0.81 at 5120): real colloids at Stokes numbers
+    ~ 0.1-1 hardly rebound. A missing term, or one of the wrong sign, fails the first bound."""
+    assert 0.0 < _head_on_restitution(320) < 0.2
+    assert _head_on_restitution(40) < 0.2
+    assert 0.7 < _head_on_restitution(320, lubrication=False) < 0.9
+
+
+def _lubrication_pair(gap_over_a, v, overdamped=False, flow=None):
+    """One step of two spinners with a negligible moment (no magnetic or steric force) a gap
+    gap_over_a * a apart along x, velocities v (2, 2) [m/s]."""
+    s0, p, st = R.spinners_scene(2, f=50.0, h0_oe=0.0, moment_emu=1e-14, n_periods=1, steps_per_period=320, seed=0)
+    a = float(p.radius)
+    x = 0.5 * (2.0 + gap_over_a) * a
+    s0 = s0._replace(r=jnp.array([[-x, 0.0], [x, 0.0]]), v=jnp.asarray(v), phi=jnp.zeros(2))
+    st = R.ReducedStatic(**{**st.__dict__, "n_steps": 1, "record_every": 1, "overdamped": overdamped, "flow": flow})
+    return R.spinner_step(s0, p, st), p, float(st.step_size(p.f))
+
+
+def test_spinner_lubrication_is_the_squeeze_film_drag(x64):
+    """The pair drag is zeta = (3/2) pi mu a^2 (1/h - 1/a) along the line of centres, on relative
+    motion only, inside the trapezoidal step (forces negligible, gap h = 0.2 a, where the smooth
+    floor of the gap is 20 floors away and changes nothing):
+    * approaching at w: M dw/dt = -(alpha_t + 2 zeta) w, so one step gives
+      w' = w (M/dt - c/2)/(M/dt + c/2) with c = alpha_t + 2 zeta (c = alpha_t without the film);
+    * a pair translating rigidly, or sliding past each other (tangential), sees only alpha_t;
+    * overdamped in a converging flow: (alpha_t + 2 zeta) w = alpha_t (V_2 - V_1)."""
+    u = 1e-3
+    fin, p, dt = _lubrication_pair(0.2, [[u, 0.0], [-u, 0.0]])
+    a, mu, m, at = float(p.radius), float(p.lubrication), float(p.mass), float(p.alpha_t)
+    assert mu == pytest.approx(1e-3)  # the scene's water
+    zeta = 1.5 * math.pi * mu * a * a * (1.0 / (0.2 * a) - 1.0 / a)
+    c = at + 2.0 * zeta
+    w = float(fin.v[1, 0] - fin.v[0, 0])
+    assert w == pytest.approx(-2.0 * u * (m / dt - c / 2) / (m / dt + c / 2), rel=1e-6)
+    assert zeta > 0.9 * at  # = alpha_t at this gap: a missing term (c = alpha_t) fails the line above
+    bulk = (m / dt - at / 2) / (m / dt + at / 2)
+    for v in ([[u, 0.3 * u], [u, 0.3 * u]], [[0.0, u], [0.0, -u]]):  # rigid, sliding
+        fin, _, _ = _lubrication_pair(0.2, v)
+        np.testing.assert_allclose(np.asarray(fin.v), bulk * np.asarray(v), rtol=1e-9, atol=1e-15)
+    fin, _, _ = _lubrication_pair(0.2, np.zeros((2, 2)), overdamped=True, flow=_converging_flow)
+    x = 1.1 * a
+    assert float(fin.v[1, 0] - fin.v[0, 0]) == pytest.approx(at * (-20.0 * 2 * x) / c, rel=1e-6)
+    # beyond the cutoff h_c = a the film is off
+    fin, _, _ = _lubrication_pair(1.2, [[u, 0.0], [-u, 0.0]])
+    assert float(fin.v[1, 0] - fin.v[0, 0]) == pytest.approx(-2.0 * u * bulk, rel=1e-9)
 
 
 def test_spinner_gradient_matches_finite_differences(x64):
-    """d loss/d params through the spinner step (trapezoidal translation, implicit solve) agrees
+    """d loss/d params through the spinner step (trapezoidal translation, squeeze film, implicit solve) agrees
     with central finite differences: 4 spinners in contact range, 50 Hz, 25 Oe, 2 periods."""
     s0, p, st = R.spinners_scene(4, f=50.0, h0_oe=25.0, n_periods=2, steps_per_period=40, n_sub=4,
                                  disc_radius=200e-6, seed=1, record_every=20)
@@ -314,7 +370,7 @@ def test_spinner_gradient_matches_finite_differences(x64):
 
     g = jax.jit(jax.grad(loss))(p)
     lf = jax.jit(loss)
-    for name in ("alpha_t", "mass", "moment", "alpha_r"):
+    for name in ("alpha_t", "mass", "moment", "alpha_r", "lubrication"):
         x = getattr(p, name)
         hstep = 1e-5 * x
         fd = float((lf(p._replace(**{name: x + hstep})) - lf(p._replace(**{name: x - hstep}))) / (2 * hstep))

@@ -102,11 +102,11 @@ def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="reduced spinners (2e-6 emu), small scale (48 particles, 100 periods at 320 "
-                   "steps per period, seed 0): spinners met at 50 Hz / 25 Oe (0.98 spinning, mean spin 0.88 x 2 pi f), "
-                   "but <I> = +0.38 (std 0.09; criterion |<I>| < 0.2; seeds 1, 2: -0.10, +0.06) and no wires at "
-                   "150 Hz / 25 Oe (bond order 0.24, criterion > 0.5; mean spin 0.93 x 2 pi f; chains form near "
-                   "220 Hz, see reduced.spinners_scene)")
+@pytest.mark.xfail(strict=True, reason="reduced spinners (2e-6 emu, squeeze film on), small scale (48 particles, "
+                   "100 periods at 320 steps per period, seed 0): spinners met at 50 Hz / 25 Oe (0.99 spinning, mean "
+                   "spin 0.95 x 2 pi f), but <I> = +0.39 (std 0.06; criterion |<I>| < 0.2; seeds 1, 2: -0.21, +0.63) "
+                   "and no wires at 150 Hz / 25 Oe (bond order 0.09, criterion > 0.5; mean spin 0.98 x 2 pi f; "
+                   "chains form near 220 Hz, see reduced.spinners_scene)")
 def test_fig2_fig3_spinners_and_wires_small(tmp_path):
     RP.reproduce("spinners", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig2") + _verdicts(tmp_path, "fig3")

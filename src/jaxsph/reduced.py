@@ -265,6 +265,8 @@ class ReducedParams(NamedTuple):
     friction tangential contact friction between touching rollers, gamma_c / alpha_t [-]
              (0 = none; see roller_contact_friction); used only with
              ReducedStatic.contact_friction
+    lubrication  viscosity of the squeeze film between approaching spinners [Pa s] (0 = none;
+             spinners_scene sets the fluid viscosity; see spinner_lubrication); spinners only
     """
 
     alpha_s: jax.Array
@@ -280,6 +282,7 @@ class ReducedParams(NamedTuple):
     noise: jax.Array
     hydro: jax.Array
     friction: jax.Array
+    lubrication: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -385,15 +388,17 @@ class Trajectory(NamedTuple):
 
 
 def make_params(*, alpha_s, alpha_t, alpha_r, f, b0, moment, radius, mass, inertia, kappa=0.0,
-                noise=0.0, hydro=0.0, friction=0.0, dtype=None) -> ReducedParams:
+                noise=0.0, hydro=0.0, friction=0.0, lubrication=0.0, dtype=None) -> ReducedParams:
     """Build :class:`ReducedParams` from SI numbers, every leaf an array of ``dtype``."""
     dtype = dtype or jnp.zeros(()).dtype
     vals = dict(alpha_s=alpha_s, alpha_t=alpha_t, alpha_r=alpha_r, f=f, b0=b0, moment=moment,
                 radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise, hydro=hydro,
-                friction=friction)
+                friction=friction, lubrication=lubrication)
     for k, v in vals.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ConfigError(f"{k}: must be finite, got {v}")
+    if np.any(np.asarray(lubrication, dtype=float) < 0):
+        raise ConfigError(f"lubrication: must be >= 0 Pa s, got {lubrication}")
     for k in ("alpha_t", "alpha_r", "radius", "moment", "f"):
         if np.any(np.asarray(vals[k], dtype=float) <= 0):
             raise ConfigError(f"{k}: must be > 0, got {vals[k]}")
@@ -1011,6 +1016,42 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key)
 
 
+LUBRICATION_GAP_FLOOR = 0.01  # smooth floor of the gap the squeeze-film drag sees, in radii
+LUBRICATION_CUTOFF = 1.0  # gap [radii] beyond which the squeeze-film drag is zero
+
+
+def spinner_lubrication(pairs: _Pairs, params):
+    """Normal squeeze-film (lubrication) pair drag of spinners, as pair blocks (N, N, 2, 2) [N s/m].
+
+    Two equal spheres of radius a whose surfaces are a gap h apart and approach (or separate)
+    along their line of centres n at the relative normal speed v_n = n . (v_j - v_i) feel
+    the leading-order lubrication force F_i = -F_j = zeta(h) v_n n with
+    zeta(h) = 6 pi mu (a/2)^2 / h = (3/2) pi mu a^2 / h (reduced radius a/2; Jeffrey & Onishi 1984,
+    Kim & Karrila ch. 9); mu = params.lubrication. Here
+        zeta(h) = (3/2) pi mu a^2 (1/h_f - 1/h_c)  for h < h_c, 0 beyond,
+        h_f = h_min (1 + softplus((h - h_min)/h_min)),
+    a smooth floor: h_f = h to 0.4 % for h > 5 h_min, h_f -> h_min for h -> -inf, with
+    h_min = LUBRICATION_GAP_FLOOR a = 0.01 a. The steric repulsion is soft and lets surfaces
+    overlap slightly (h < 0; -0.016 a in a 4-spinner 50 Hz, 25 Oe run); the floor keeps the matrix
+    finite there (zeta <= 25 alpha_t), and being smooth it keeps the trajectory differentiable
+    (a hard max(h, h_min) put a kink in it that a finite-difference gradient check tripped
+    on). A head-on collision of the default scene stops at h = 0.04 a. The cutoff is h_c =
+    LUBRICATION_CUTOFF a = a, the 1/h_c shift making zeta continuous there (the bulk drag
+    alpha_t already carries the far field). Only the normal term: the tangential (shear)
+    resistance grows as log(a/h) only and is left out. The blocks zeta n n^T form, like the
+    pair stiffness, a graph Laplacian Z (symmetric positive semidefinite) acting on relative
+    velocities only: a rigidly translating group feels nothing.
+    """
+    a = params.radius
+    dist = 1.0 / jnp.where(pairs.mask, pairs.inv, 1.0)
+    h_c = LUBRICATION_CUTOFF * a
+    h_min = LUBRICATION_GAP_FLOOR * a
+    gap = h_min * (1.0 + jax.nn.softplus((dist - 2.0 * a - h_min) / h_min))
+    near = pairs.mask & (dist - 2.0 * a < h_c)
+    zeta = jnp.where(near, 1.5 * math.pi * params.lubrication * a * a * (1.0 / gap - 1.0 / h_c), 0.0)
+    return zeta[..., None, None] * (pairs.rhat[..., :, None] * pairs.rhat[..., None, :])
+
+
 def spinner_step(state: SpinnerState, params: ReducedParams, static: ReducedStatic):
     """Advance 2D spinners by one step; returns the new state."""
     dt = static.step_size(params.f)
@@ -1057,7 +1098,7 @@ def spinner_step(state: SpinnerState, params: ReducedParams, static: ReducedStat
     # w = sqrt(2 k/M) ~ 2.6e3 1/s at contact for the default scene), so Euler made every
     # collision numerically inelastic: the rebound/approach speed of a head-on collision was
     # 0.15 / 0.30 / 0.46 / 0.60 / 0.69 at 40 / 80 / 160 / 320 / 640 steps per period at 50 Hz
-    # (converged 0.80-0.81), against 0.57 / 0.70 / 0.75 / 0.79 / 0.80 with this rule
+    # (converged 0.80-0.81), against 0.57 / 0.70 / 0.75 / 0.79 / 0.80 with this rule (no squeeze film)
     # (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved); the ensemble's
     # translational speed followed (see spinners_scene). L acts on relative motion only, so a
     # cluster advected (uniform V) or pulled as a whole is not slowed; at rest (v_old = dv = 0)
@@ -1065,16 +1106,28 @@ def spinner_step(state: SpinnerState, params: ReducedParams, static: ReducedStat
     # exponential-Euler form with a Jacobi drag alpha_t + dt K_i let 150 Hz, 25 Oe runs go NaN
     # (test_spinner_contacts_hold_at_150_hz). Overdamped (M = 0) the implicit Euler step is
     # kept: alpha_t dr/dt = F + alpha_t V has no velocity state to carry.
+    # Lubrication (spinner_lubrication): the squeeze-film pair drag Z joins the bulk drag in
+    # the same trapezoidal average, Z (v_old + v)/2, i.e. with D = alpha_t + Z
+    #     (M/dt + D/2 + dt/4 (L + 2 kappa)) dv = F + alpha_t V - D v_old - dt/2 (L + 2 kappa) v_old,
+    # and since Z is a pair Laplacian like L it enters as the extra pair blocks 2 Z/dt of L
+    # (overdamped: (alpha_t + Z + dt (L + 2 kappa)) v = F + alpha_t V, blocks Z/dt). Without it a
+    # head-on collision keeps 0.8 of its speed (the bulk drag being the only loss); with the
+    # fluid's viscosity it keeps ~0.1 at any dt (tests/test_reduced.py::
+    # test_spinner_lubrication_damps_the_rebound). Z is evaluated at the start of the step.
+    blocks = _pair_blocks(pairs, params)  # (N, N, 2, 2)
+    lub = spinner_lubrication(pairs, params)
     if static.overdamped:
         rhs = params.alpha_t * v_fluid + force
-        v = _implicit_displacement(pairs, params, dt, rhs, drag=params.alpha_t)
+        kb = blocks + lub / dt
+        v = _implicit_solve((kb[..., 0, 0], kb[..., 0, 1], kb[..., 1, 1]), params, dt, rhs, drag=params.alpha_t)
         r = state.r + v * dt
     else:
-        blocks = _pair_blocks(pairs, params)  # (N, N, 2, 2): L v_old = sum_j k_ij (v_i - v_j)
-        lap_v = (jnp.einsum("ijab,ib->ia", blocks, state.v) - jnp.einsum("ijab,jb->ia", blocks, state.v)
+        kb = blocks + (2.0 / dt) * lub  # L v_old = sum_j k_ij (v_i - v_j)
+        lap_v = (jnp.einsum("ijab,ib->ia", kb, state.v) - jnp.einsum("ijab,jb->ia", kb, state.v)
                  + 2.0 * params.kappa * state.v)
         rhs = force + params.alpha_t * (v_fluid - state.v) - 0.5 * dt * lap_v
-        dv = _implicit_displacement(pairs, params, 0.25 * dt, rhs, drag=params.mass / dt + 0.5 * params.alpha_t)
+        dv = _implicit_solve((kb[..., 0, 0], kb[..., 0, 1], kb[..., 1, 1]), params, 0.25 * dt, rhs,
+                             drag=params.mass / dt + 0.5 * params.alpha_t)
         v = state.v + dv
         r = state.r + 0.5 * dt * (state.v + v)
     return SpinnerState(r=r, v=v, phi=phi, omega=omega, t=state.t + dt, key=key)
@@ -1218,7 +1271,7 @@ def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5,
 
 def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6,
                    viscosity=WATER_VISCOSITY, alpha_t=None, alpha_r=None, kappa=0.0, noise=0.0,
-                   disc_radius=None, seed=0, steps_per_period=320, n_sub=10, n_periods=20,
+                   lubrication=True, disc_radius=None, seed=0, steps_per_period=320, n_sub=10, n_periods=20,
                    record_every=None, dtype=None):
     """2D spinners at an interface, in-plane AC field along x (paper Table I defaults).
 
@@ -1239,7 +1292,8 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     linearly implicit Euler translation used before damped a contact oscillation by
     1/sqrt(1 + (w dt)^2) per step: a head-on collision kept 0.15 / 0.46 / 0.60 of its speed at
     40 / 160 / 320 steps per period (converged 0.80), so the ensemble speed rose with the
-    resolution; the trapezoidal step now used keeps 0.57 / 0.75 / 0.79 (see ``spinner_step``).
+    resolution; the trapezoidal step now used keeps 0.57 / 0.75 / 0.79 (see ``spinner_step``;
+    without the squeeze film, see below).
     Measured (48 spinners, 50 Hz, 25 Oe, periods 50-100, seeds 0-3, mean |period-mean
     velocity|, mean of the 4 seeds, seed spread +-20 %): trapezoidal 399 / 824 / 822 / 1049 /
     1031 um/s at 40 / 80 / 160 / 320 / 640 steps per period (320 with 2 sub-steps: 1063);
@@ -1250,20 +1304,27 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     |period-mean spin| 0.94-0.98 x 2 pi f at 40, 0.85-0.91 at 320 and 640, seeds 0-3). A
     lone pair shows the mode: two spinners at contact (50 Hz, 25 Oe) stay bound and still
     (0.3-2 um/s) with Euler at 40-160 steps per period but rattle to 1.3-2.7 x contact
-    (300-430 um/s) at 320-640. Missing physics, not numerics: the converged rebound (0.80)
-    has only the bulk drag to lose speed to; real colloids in water at Stokes numbers
-    M v/(alpha_t a) ~ 0.1-1 hardly rebound (lubrication: no rebound below St ~ 10; Davis,
-    Serayssol & Hinch 1986; Joseph et al. 2001). A prototype normal squeeze-film pair drag
-    3 pi mu a^2/(2 h) (h = gap, floored at 0.01 a, zero beyond h = a, in the implicit
-    matrix; not in this code) gave a rebound of 0.09-0.10 at 40-2560 steps per period, but
-    left the spin unchanged (150 Hz: 0.98 x 2 pi f, no wires).
+    (300-430 um/s) at 320-640. (All of the above without the squeeze film.) Missing physics,
+    not numerics: the converged rebound (0.81) had only the bulk drag to lose speed to; real
+    colloids in water at Stokes numbers M v/(alpha_t a) ~ 0.1-1 hardly rebound (lubrication:
+    no rebound below St ~ 10; Davis, Serayssol & Hinch 1986; Joseph et al. 2001). The scene
+    therefore includes the normal squeeze-film pair drag (3/2) pi mu a^2 / h of the fluid's
+    viscosity (``lubrication=True``, the default, sets params.lubrication = viscosity;
+    ``spinner_lubrication``; ``lubrication=False`` switches it off): a head-on collision then
+    keeps 0.10 / 0.087 / 0.087 of its speed at 40 / 320 / 5120 steps per period. With it the
+    50 Hz ensemble is slower and its speed shows no trend with dt within the chaos/seed spread
+    (45 um, seeds 0 / 1: 177 / 358, 466 / 240, 220 / 296, 495 / 338 um/s at 160 / 320 / 640 /
+    1280 steps per period; spin 0.89-0.98 x 2 pi f).
 
-    Spinners and wires (measured at 320 steps per period, 48 spinners, 100 periods, seeds 0-1,
-    fig2's numbers: mean |spin|/(2 pi f), bond order <cos 2 theta> of pairs < 2.5 a, bonds per
-    particle, last frame): 50 Hz 0.86-0.91, order 0.63-0.69, 1.3-1.6 bonds (rotating pairs and
-    clusters); 150 Hz 0.96-0.99 (every particle spins), order 0.04-0.09, 2.5-2.7 bonds (no
-    wires); 220 Hz 0.18-0.22 (rocking), order 0.74-0.81, 1.1-1.3 bonds (chains along the field;
-    the runs are chaotic: round-off in the drag coefficients alone moved seed 0 from 0.81 to 0.74).
+    Spinners and wires (measured with the squeeze film, 320 steps per period, 48 spinners,
+    100 periods, seeds 0 / 1, fig2's numbers: mean |spin|/(2 pi f), bond order <cos 2 theta>
+    of pairs < 2.5 a, bonds per particle, last frame): 50 Hz 0.955 / 0.953, order 0.28 / 0.25,
+    2.7 / 2.8 bonds, 470 / 240 um/s (rotating clusters); 150 Hz 0.98 / 0.99 (every particle
+    spins), order 0.09 / 0.08, 3.1 / 2.6 bonds (no wires); 220 Hz 0.19 / 0.19 (rocking),
+    order 0.41 / 0.85, 1.6 / 1.5 bonds, 2.6 / 2.5 mm/s (partly chains along the field; the runs
+    are chaotic: a hard instead of a smooth floor of the film's gap moved seed 1 from 0.85 to
+    0.52). Without the squeeze film: 50 Hz 0.86-0.91, order 0.63-0.69, 1.3-1.6 bonds; 150 Hz
+    0.96-0.99, order 0.04-0.09, 2.5-2.7 bonds; 220 Hz 0.18-0.22, order 0.74-0.81, 1.1-1.3 bonds.
     ``benchmarks/spinner_dt_convergence.py`` re-measures all of these.
     A lone spinner in the uniaxial field spins (locked at one turn per period) only in a window,
     here 100-150 Hz from most starts (8 starts, 120 periods: spinning fraction 0 / 0 / 0.12 /
@@ -1274,10 +1335,17 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     Table I that means the largest particles and the smallest moment: radius 50 um, 2e-6 emu,
     bulk drag gives f_c = 127 Hz (lone spinner: spinning fraction 1 / 1 / 0.75 / 1 at 25 / 50 / 75 /
     100 Hz, 0 at 125-250 Hz), but the
-    ensemble then does not chain either: 50 Hz spin 0.91-0.93 (spinners), 150 Hz spin 0.19-0.20,
-    0.38 bonds per particle, a hot gas at 1.8-1.9 mm/s; 200 Hz order 0.11-0.42; 250 Hz rocking
-    (spin 0.001) but isotropic clusters (order 0.15-0.33, 2 bonds). Half the bulk drag (a sphere
-    half immersed at the interface) doubles f_c (348 Hz at 45 um, 254 Hz at 50 um), the wrong way
+    ensemble then does not chain either: without the squeeze film 50 Hz spin 0.91-0.93
+    (spinners), 150 Hz spin 0.19-0.20, 0.38 bonds per particle, a hot gas at 1.8-1.9 mm/s;
+    200 Hz order 0.11-0.42; 250 Hz rocking (spin 0.001) but isotropic clusters (order
+    0.15-0.33, 2 bonds). The squeeze film, which makes collisions nearly perfectly inelastic,
+    does not cool that gas (seeds 0 / 1, 320 steps per period): 50 Hz spin 0.99 / 0.96, order
+    0.46 / 0.45, 2.0 bonds (spinners); 150 Hz spin 0.20 / 0.20, 1.9 / 2.0 mm/s, 0.46 / 0.67
+    bonds, order 0.45 / 0.31 (640 steps per period: 1.9 / 1.9 mm/s, 0.79 / 0.54 bonds, order
+    0.07 / 0.41: converged, a gas); 200 Hz spin 0.14 / 0.19, 1.3 mm/s, order 0.06 / 0.36;
+    250 Hz spin 0.001, 0.2 mm/s, order 0.15 / 0.39, 2 bonds. So the heat is not the collisions'
+    elasticity: the drive feeds it through the rocking moments' dipole forces. Half the bulk
+    drag (a sphere half immersed at the interface) doubles f_c (348 Hz at 45 um, 254 Hz at 50 um), the wrong way
     (measured at 50 um, both drags halved: a lone spinner locks at 75-175 Hz, half the starts at
     200 Hz; 48 spinners at 150 Hz all spin, 1.00 x 2 pi f, order 0.07); a smaller
     radius raises it (300 Hz at 37.5 um). So no Table I setting gives wires at 150 Hz in this
@@ -1297,7 +1365,8 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
         disc_radius = a * math.sqrt(n / 0.2)
     params = make_params(alpha_s=0.0, alpha_t=alpha_t, alpha_r=alpha_r, f=f,
                          b0=units.oe_to_tesla(h0_oe), moment=m, radius=a, mass=mass,
-                         inertia=0.4 * mass * a**2, kappa=kappa, noise=noise, dtype=dtype)
+                         inertia=0.4 * mass * a**2, kappa=kappa, noise=noise,
+                         lubrication=viscosity if lubrication else 0.0, dtype=dtype)
     rng = np.random.default_rng(seed + 1)
     dtype = params.f.dtype
     state = SpinnerState(
