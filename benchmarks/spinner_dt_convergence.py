@@ -9,7 +9,14 @@ Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
   converged without the squeeze film (--no-lubrication), 0.087 with it (the default).
 * ``ensemble`` -- N spinners at f: mean |period-mean velocity| over the second half, mean
   |period-mean spin| / (2 pi f), bond order <cos 2 theta> of pairs closer than 2.5 a and bonds
-  per particle (last frame), per seed and steps per period.
+  per particle (last frame), per seed and steps per period; also the moments' alignment with
+  the field axis <cos 2 phi> (second half: 1 = locked along +-x, ~0 spinning or rocking
+  widely) and the bond order split by whether the pair's moments point the same way along x
+  (parallel: head to tail along the field, +1) or opposite ways (antiparallel: side by side,
+  -1), with the fraction of parallel bonds. Moments locked along +-x keep the random signs
+  they start with, so a locked ensemble forms parallel chains bound side by side to
+  antiparallel ones, and its overall bond order stays low (50 um, 250 Hz, seeds 0 / 1:
+  <cos 2 phi> = 0.98, parallel bonds 0.99 / 0.97, antiparallel -1.00 / -0.99, overall 0.15 / 0.39).
 * ``lone`` -- a lone spinner from 8 starts (4 at rest, 4 at omega = 2 pi f): fraction of starts
   spinning at > 0.5 x 2 pi f over the second half, per frequency.
 
@@ -56,13 +63,21 @@ def restitution(spp, f=50.0, lubrication=True):
     return dict(spp=spp, restitution=float(v_rel[k:].max() / -v_rel[:k].min()), min_sep_over_2a=float(sep[k] / (2 * a)))
 
 
-def _bonds(r, a):
+def _bonds(r, a, sign=None):
+    """Bond order <cos 2 theta> of pairs < 2.5 a and bonds per particle; with ``sign`` (N,) (the
+    sign of each moment's x component) also the order of the bonds between parallel and between
+    antiparallel moments (NaN where there are none)."""
     d = r[None] - r[:, None]
     dist = np.linalg.norm(d, axis=-1)
     iu = np.triu_indices(r.shape[0], 1)
     near = dist[iu] < 2.5 * a
-    order = float(np.mean(np.cos(2 * np.arctan2(d[..., 1][iu][near], d[..., 0][iu][near])))) if near.any() else 0.0
-    return order, float(2 * near.sum() / r.shape[0])
+    c2 = np.cos(2 * np.arctan2(d[..., 1][iu][near], d[..., 0][iu][near]))
+    order = float(np.mean(c2)) if near.any() else 0.0
+    if sign is None:
+        return order, float(2 * near.sum() / r.shape[0])
+    par = (sign[:, None] * sign[None])[iu][near] > 0
+    mean = lambda x: float(np.mean(x)) if x.size else float("nan")
+    return order, float(2 * near.sum() / r.shape[0]), mean(c2[par]), mean(c2[~par]), float(np.mean(par)) if near.any() else float("nan")
 
 
 def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, fpp=8, moment_emu=2e-6,
@@ -80,10 +95,14 @@ def ensemble(f, spp, seed, n=48, periods=100, radius_um=45.0, drag_factor=1.0, f
     rp = tr.r[fpp - 1:: fpp]
     v = (rp[1:] - rp[:-1]) * f
     h = periods // 2
-    order, bonds = _bonds(rp[-1], float(p.radius))
+    sign = np.sign(tr.u[-fpp:, :, 0].mean(axis=0))  # moment sign along the field over the last period
+    order, bonds, order_par, order_anti, frac_par = _bonds(rp[-1], float(p.radius), sign)
+    phi = np.arctan2(tr.u[h * fpp:, :, 1], tr.u[h * fpp:, :, 0])
     return dict(f=f, spp=spp, seed=seed, n_sub=st.n_sub, speed_um_s=float(np.mean(np.linalg.norm(v[h:], axis=-1)) * 1e6),
                 spin_over_2pif=float(np.mean(np.abs(om[h:])) / (2 * math.pi * f)), bond_order=order,
-                bonds_per_particle=bonds, finite=bool(np.isfinite(tr.r).all()), wall_s=wall)
+                bonds_per_particle=bonds, moment_order=float(np.mean(np.cos(2 * phi))),
+                bond_order_parallel=order_par, bond_order_antiparallel=order_anti, parallel_bond_fraction=frac_par,
+                finite=bool(np.isfinite(tr.r).all()), wall_s=wall)
 
 
 def lone(f, radius_um=45.0, drag_factor=1.0, spp=160, periods=120, n_start=8, moment_emu=2e-6):

@@ -1344,7 +1344,12 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     bonds, order 0.45 / 0.31 (640 steps per period: 1.9 / 1.9 mm/s, 0.79 / 0.54 bonds, order
     0.07 / 0.41: converged, a gas); 200 Hz spin 0.14 / 0.19, 1.3 mm/s, order 0.06 / 0.36;
     250 Hz spin 0.001, 0.2 mm/s, order 0.15 / 0.39, 2 bonds. So the heat is not the collisions'
-    elasticity: the drive feeds it through the rocking moments' dipole forces. Half the bulk
+    elasticity: the drive feeds it through the rocking moments' dipole forces. At 150 Hz the
+    moments swing widely and slip (alignment with the field axis <cos 2 phi> = 0.17 / 0.18), so
+    the period-averaged dipole attraction is nearly isotropic; at 250 Hz they are locked along
+    +-x (<cos 2 phi> = 0.98) but keep the random signs they start with: pairs of parallel
+    moments chain head to tail along the field (bond order 0.99 / 0.97), antiparallel ones bind
+    side by side (-1.00 / -0.99), and the overall order stays low (0.15 / 0.39). Half the bulk
     drag (a sphere half immersed at the interface) doubles f_c (348 Hz at 45 um, 254 Hz at 50 um), the wrong way
     (measured at 50 um, both drags halved: a lone spinner locks at 75-175 Hz, half the starts at
     200 Hz; 48 spinners at 150 Hz all spin, 1.00 x 2 pi f, order 0.07); a smaller
