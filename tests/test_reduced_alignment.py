@@ -223,6 +223,107 @@ def test_sweep_config_switches_the_friction_on_for_rollers_only():
         S.config_from_dict({"params": {"friction": -1.0}})
 
 
+
+# ---------------------------------------------------------------- alignment-only variant
+def test_alignment_variant_is_the_wall_coupling_part_of_the_full_term():
+    """Side-by-side pair (n = y, d = 2.05 a), in-plane angular velocities (Omega_z = 0): the
+    variant's torque is the full term's wall-coupling torque (full minus full without it) and
+    the analytic c^2 gamma_c w (n n)(Omega_j - Omega_i), its force the full term's in-plane force.
+    The step's matrix K is that torque with the pair's translation response, 1/(1 + 2 gamma_c w/alpha_t),
+    and is symmetric PSD (6 random rollers)."""
+    p = _params(friction=7.0)
+    d = 2.05 * A
+    r, om = _pair([0.0, 1.0], [120.0, -300.0, 0.0], [-40.0, 200.0, 0.0], d=d)
+    f_al, t_al = R.roller_alignment_friction(r, om, p)
+    f_full, t_full = R.roller_contact_friction(r, om, p)
+    _, t_nowall = R.roller_contact_friction(r, om, p, wall_coupling=False)
+    scale = float(jnp.max(jnp.abs(t_al)))
+    assert scale > 0
+    np.testing.assert_allclose(np.asarray(t_al), np.asarray(t_full - t_nowall), rtol=1e-10, atol=1e-12 * scale)
+    np.testing.assert_allclose(np.asarray(f_al[:, :2]), np.asarray(f_full[:, :2]), rtol=1e-10,
+                               atol=1e-12 * float(jnp.max(jnp.abs(f_al))))
+    c, gamma = 0.3 * A, 7.0 * float(p.alpha_t) * (2 * A / d) ** R.CONTACT_POWER
+    want_i = c**2 * gamma * (200.0 - (-300.0))  # y component on i; x and z vanish
+    np.testing.assert_allclose(np.asarray(t_al), [[0.0, want_i, 0.0], [0.0, -want_i, 0.0]],
+                               rtol=1e-10, atol=1e-12 * scale)
+    k = R._alignment_matrix(R._tangential_laplacian(R._roller_pairs(r), p), p)
+    np.testing.assert_allclose(np.asarray(-(k @ om.reshape(-1))).reshape(2, 3),
+                               np.asarray(t_al) / (1.0 + 2.0 * gamma / float(p.alpha_t)), rtol=1e-10,
+                               atol=1e-12 * scale)
+    rng = np.random.default_rng(3)
+    r6 = jnp.asarray(rng.uniform(0, 5 * A, (6, 2)))
+    k6 = np.asarray(R._alignment_matrix(R._tangential_laplacian(R._roller_pairs(r6), p), p))
+    np.testing.assert_allclose(k6, k6.T, rtol=0, atol=1e-14 * np.abs(k6).max())
+    ev = np.linalg.eigvalsh(k6)
+    assert ev.min() > -1e-9 * ev.max() and ev.max() > 0  # round-off of the (1 + L/alpha_t) solve
+
+
+def _head_to_tail(friction, mode, n_steps=60):
+    s0, p, st = _two_rollers(friction, [0.0, 300.0, 0.0], [0.0, 300.0, 0.0], n_steps=n_steps)
+    s0 = s0._replace(r=jnp.asarray([[0.0, 0.0], [2.0 * A, 0.0]]))  # both roll along +x = n
+    fin, _ = R.simulate_jit(s0, p, dataclasses.replace(st, friction_mode=mode))
+    return np.asarray(fin.omega), np.asarray(fin.r)
+
+
+def test_alignment_variant_does_not_brake_head_to_tail_co_rolling():
+    """Two rollers one behind the other rolling the same way (Omega = 300 y rad/s, n = x): the
+    variant has no force or torque on them, and 60 steps at friction 1e3 equal the
+    frictionless run (round-off); the full term (friction 10) brakes them (vertical sliding)."""
+    p = _params(friction=1e3)
+    r, om = _pair([1.0, 0.0], [0.0, 300.0, 0.0], [0.0, 300.0, 0.0])
+    f, t = R.roller_alignment_friction(r, om, p)
+    _, t_full = R.roller_contact_friction(r, om, _params(friction=10.0))
+    assert float(jnp.max(jnp.abs(f))) == 0.0 and float(jnp.max(jnp.abs(t))) == 0.0
+    assert float(jnp.sum(t_full * om)) < 0  # the full term dissipates the co-rolling
+    om_al, r_al = _head_to_tail(1e3, "alignment")
+    om_0, r_0 = _head_to_tail(0.0, "full")
+    om_full, _ = _head_to_tail(10.0, "full")
+    np.testing.assert_allclose(om_al, om_0, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r_al, r_0, rtol=1e-9, atol=1e-15)
+    assert np.all(om_full[:, 1] < 0.8 * om_0[:, 1]), (om_full[:, 1], om_0[:, 1])
+
+
+def test_alignment_variant_is_stable_and_stops_side_slip_at_large_coefficient():
+    """Friction 1e3: (a) a dense 16-roller cluster (50 Oe, 40 Hz, effective I x 55, alpha_r x 20,
+    3 periods) stays finite with no overlap; (b) a side-by-side pair rolling opposite ways
+    (Omega_y = +300, -150) slides no more: over 100 steps the relative x displacement is
+    < 2 % of the relative rolling, and the wall coupling draws Omega_j,y/Omega_i,y from -0.5 up."""
+    s0, p, st = R.rollers_scene(n=16, f=40.0, h0_oe=50.0, n_periods=3, steps_per_period=40, n_sub=6,
+                                disc_radius=6 * A, dtype=jnp.float64)
+    p = p._replace(friction=jnp.asarray(1e3, jnp.float64), inertia=55 * p.inertia, alpha_r=20 * p.alpha_r)
+    fin, _ = R.simulate_jit(s0, p, dataclasses.replace(st, contact_friction=True, friction_mode="alignment"))
+    assert np.all(np.isfinite(np.asarray(fin.r))) and np.all(np.isfinite(np.asarray(fin.omega)))
+    d = np.linalg.norm(np.asarray(fin.r)[:, None] - np.asarray(fin.r)[None], axis=-1) + np.eye(16)
+    assert d.min() > 1.8 * A
+    s0, p, st = _two_rollers(1e3, [0.0, 300.0, 0.0], [0.0, -150.0, 0.0])
+    _, tr = R.simulate_jit(s0, p, dataclasses.replace(st, friction_mode="alignment"))
+    om, rr = np.asarray(tr.omega), np.asarray(tr.r)
+    rolled = 0.3 * A * np.sum(om[:, 0, 1] - om[:, 1, 1]) * float(st.step_size(p.f))  # relative rolling along x
+    dx = (rr[-1, 0, 0] - rr[-1, 1, 0]) - (s0.r[0, 0] - s0.r[1, 0])
+    assert abs(dx) < 0.02 * abs(rolled), (dx, rolled)
+    assert np.all(np.isfinite(om)) and om[-1, 1, 1] / om[-1, 0, 1] > -0.45, om[-1]
+
+
+def test_sweep_config_friction_mode():
+    """[params] friction_mode = "alignment" reaches the static; default "full"; other values
+    are a ConfigError (config and ReducedStatic)."""
+    from jaxsph import sweep as S
+    from jaxsph.errors import ConfigError
+
+    base = {"model": {"kind": "rollers", "n": 4}, "params": {"friction": 3.0},
+            "time": {"n_periods": 2, "window_periods": 1}, "grid": {"f": [40.0], "H0": [50.0]}}
+    _, p, st = S.build_model(S.config_from_dict(base))
+    assert st.contact_friction and st.friction_mode == "full"
+    cfg = S.config_from_dict({**base, "params": {"friction": 3.0, "friction_mode": "alignment"}})
+    assert cfg.friction_mode == "alignment"
+    _, p, st = S.build_model(cfg)
+    assert st.contact_friction and st.friction_mode == "alignment" and float(p.friction) == 3.0
+    with pytest.raises(ConfigError, match="friction_mode"):
+        S.config_from_dict({**base, "params": {"friction": 3.0, "friction_mode": "gear"}})
+    with pytest.raises(ConfigError, match="friction_mode"):
+        dataclasses.replace(st, friction_mode="gear")
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "contact friction (calibrate/sweep_rollers_alignment.toml: friction = 10 on the hydro config) gives no "

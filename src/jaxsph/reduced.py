@@ -221,6 +221,7 @@ from jaxsph import units
 from jaxsph.errors import ConfigError
 
 KINDS = ("rollers", "spinners")
+FRICTION_MODES = ("full", "alignment")  # ReducedStatic.friction_mode
 
 
 # ============================================================================ pytrees
@@ -319,6 +320,9 @@ class ReducedStatic:
     contact_friction: rollers only; True adds the tangential contact friction of strength
       params.friction (roller_contact_friction); False (default) skips it (params.friction
       ignored).
+    friction_mode: which contact friction ``contact_friction`` adds: "full" (default, the
+      whole tangential friction of roller_contact_friction) or "alignment" (only its
+      rolling-alignment part, with the roller translation it drives; roller_alignment_friction).
     """
 
     kind: str
@@ -337,8 +341,11 @@ class ReducedStatic:
     rotational_noise: bool = True
     hydrodynamics: bool = False
     contact_friction: bool = False
+    friction_mode: str = "full"
 
     def __post_init__(self):
+        if self.friction_mode not in FRICTION_MODES:
+            raise ConfigError(f"friction_mode: {self.friction_mode!r}; allowed: {', '.join(FRICTION_MODES)}")
         if self.kind not in KINDS:
             raise ConfigError(f"kind: {self.kind!r} is not a model; allowed: {', '.join(KINDS)}")
         if (self.dt is None) == (self.steps_per_period is None):
@@ -586,7 +593,7 @@ def _implicit_displacement(pairs: _Pairs, params, dt, rhs, drag=None):
     return _implicit_solve((blocks[..., 0, 0], blocks[..., 0, 1], blocks[..., 1, 1]), params, dt, rhs, drag)
 
 
-def _implicit_solve(k, params, dt, rhs, drag=None):
+def _implicit_solve(k, params, dt, rhs, drag=None, extra=None):
     """``_implicit_displacement`` with the pair stiffness given as planes k = (k_xx, k_xy, k_yy) (N, N).
 
     The (2N x 2N) matrix is assembled with the components in blocks (x of all particles, then
@@ -603,6 +610,8 @@ def _implicit_solve(k, params, dt, rhs, drag=None):
     a_xy = jnp.where(eye, d_xy[:, None], -c * k_xy)
     a_yy = jnp.where(eye, d_yy[:, None], -c * k_yy)
     a = jnp.concatenate([jnp.concatenate([a_xx, a_xy], axis=1), jnp.concatenate([a_xy, a_yy], axis=1)], axis=0)
+    if extra is not None:  # an added drag matrix (2N x 2N, same block layout) [N s/m]
+        a = a + extra / drag
     bb = rhs / (drag * params.radius)
     b = jnp.concatenate([bb[:, 0], bb[:, 1]])
     if _lapack_may_deadlock():
@@ -874,6 +883,90 @@ def roller_contact_friction(r, omega, params, wall_coupling=True):
     return _contact_friction(_roller_pairs(r), omega, params, wall_coupling)
 
 
+def _tangential_laplacian(pairs: _Pairs, params):
+    """L (2N x 2N) [N s/m], components in blocks (x of all rollers, then y) as in _implicit_solve:
+    the in-plane tangential contact friction F_i = -sum_j gamma_ij t t (v_i - v_j) = -(L v)_i,
+    t_ij = z x n_ij, gamma_ij = params.friction alpha_t w_ij (roller_contact_friction's)."""
+    nx, ny = pairs.rhat[..., 0], pairs.rhat[..., 1]
+    w = jnp.where(pairs.mask, (2.0 * params.radius * pairs.inv) ** CONTACT_POWER, 0.0)
+    gamma = params.friction * params.alpha_t * w
+    n = gamma.shape[0]
+    eye = jnp.eye(n, dtype=gamma.dtype)
+
+    def lap(k):  # graph Laplacian of the pair blocks k (N, N), k_ii = 0
+        return eye * jnp.sum(k, axis=1)[:, None] - k
+
+    l_xx, l_xy, l_yy = lap(gamma * ny * ny), lap(-gamma * nx * ny), lap(gamma * nx * nx)
+    return jnp.concatenate([jnp.concatenate([l_xx, l_xy], axis=1), jnp.concatenate([l_xy, l_yy], axis=1)], axis=0)
+
+
+def _alignment_matrix(lap, params):
+    """The alignment friction as a linear map of the angular velocities: K (3N x 3N) [N m s].
+
+    With the rolling velocities V = c Omega x z (c = alpha_s a) as the only drive, the rollers
+    translate at v = (alpha_t + L)^-1 alpha_t V, so the friction force is F = -G V with
+    G = L (1 + L/alpha_t)^-1 (symmetric PSD, bounded by alpha_t), and its wall-coupling torque
+    c z x F = -K Omega with K = M^T G M, M Omega = V: symmetric PSD, acting on Omega_x, Omega_y.
+    """
+    n2 = lap.shape[0]
+    n = n2 // 2
+    eye = jnp.eye(n2, dtype=lap.dtype)
+    g = lap @ jnp.linalg.solve(eye + lap / params.alpha_t, eye)
+    g = 0.5 * (g + g.T)
+    c2 = (params.alpha_s * params.radius) ** 2
+    g_xx, g_xy, g_yx, g_yy = g[:n, :n], g[:n, n:], g[n:, :n], g[n:, n:]
+    zero = jnp.zeros_like(g_xx)
+    # torque_x = c (G V)_y, torque_y = -c (G V)_x, V_x = c Omega_y, V_y = -c Omega_x
+    rows = [[g_yy, -g_yx, zero], [-g_xy, g_xx, zero], [zero, zero, zero]]  # K[a][b] (N, N) / c^2
+    k = jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)  # (N, N, 3, 3): [i, j, a, b]
+    return c2 * jnp.transpose(k, (0, 2, 1, 3)).reshape(3 * n, 3 * n)
+
+
+def roller_alignment_friction(r, omega, params):
+    """Alignment-only contact friction (ReducedStatic.friction_mode = "alignment"):
+    (force (N, 3) [N], torque (N, 3) [N m]) for the rolling velocities alone.
+
+    Of roller_contact_friction's tangential friction this keeps one part: the in-plane
+    friction of the *rolling* velocities across the contact,
+
+        F_ij = -gamma_c w_ij t t (V_i - V_j),  t = z x n_ij,  V_i = alpha_s a Omega_i x z,
+
+    and its wall coupling, the torque alpha_s a z x F_i on each roller (the reciprocal
+    partner of the rolling, see roller_contact_friction). t.(V_i - V_j) = -n.(Omega_i - Omega_j),
+    so for a side-by-side pair the torque T_i = alpha_s^2 a^2 gamma_c w (n n)(Omega_j - Omega_i)
+    relaxes the components of the two angular velocities along n towards each other:
+    neighbours side by side come to roll the same way; the force and torque vanish for a
+    head-to-tail co-rolling pair. Dropped: (i) the spin part (d/2)(Omega_i + Omega_j) x n of the
+    slip, i.e. the vertical sliding of co-rolling spheres that brakes them (gear-like) and the
+    in-plane sliding of spins about z, (ii) the contact-lever torques (d/2) n x F, and (iii) the
+    normal component of the slip. This is an effective model, not a derivation: the full
+    friction (all of the above at one coefficient) arrests co-rolling clusters in this model,
+    whose rotational drag and inertia are themselves effective (alpha_r x 20, I x 55 in the
+    sweep configs); a real contact between rollers separated by a lubricating film need not
+    brake co-rolling as a dry gear does, while the wall-mediated alignment is the part that
+    gives velocity alignment. The relative weight of the parts is not known from the paper.
+
+    The returned force and torque leave out the translation by the forces (as
+    roller_contact_friction does). In ``roller_step`` the translation is kept: the slip is
+    that of the full in-plane velocities v_i (rolling + translation), F = -L v with L the
+    tangential contact Laplacian (``_tangential_laplacian``), taken inside the implicit
+    translation solve, (alpha_t + dt L_stiff + L) dr = alpha_t roll + dt F_other; and the
+    torque of the rolling-driven force, -K Omega with K = M^T L (1 + L/alpha_t)^-1 M
+    (``_alignment_matrix``), implicit in each rotational sub-step. Both are stable for any
+    coefficient: the effective pair friction saturates at gamma_c/(1 + 2 gamma_c/alpha_t) -> alpha_t/2
+    (the pair then slides no more: tangential velocities equal), so params.friction >> 1 means
+    "no relative tangential sliding at contact" rather than an ever stronger torque.
+    """
+    pairs = _roller_pairs(r)
+    lap = _tangential_laplacian(pairs, params)
+    c = params.alpha_s * params.radius
+    v = c * jnp.cross(omega, _Z)[:, :2]
+    f = -(lap @ jnp.concatenate([v[:, 0], v[:, 1]]))
+    n = r.shape[0]
+    force = jnp.stack([f[:n], f[n:], jnp.zeros_like(f[:n])], axis=-1)
+    return force, c * jnp.cross(_Z, force)
+
+
 # ============================================================================ step-size bound
 ROTATION_STEP_TARGET = 0.25  # max (fastest rotational rate) x (sub-step h), see required_n_sub
 
@@ -986,8 +1079,13 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
         spin_flow = 0.5 * params.hydro * _rotlet_vorticity(kern, state.omega, params.radius)
     else:
         spin_flow = jnp.zeros_like(state.omega)
+    align = static.contact_friction and static.friction_mode == "alignment"
     if static.contact_friction:  # (1 + (1 - E) K/alpha_r), factored once per step
-        k_fr = _friction_matrix(pairs, params) * ((1.0 - e) / params.alpha_r)
+        if align:
+            lap_t = _tangential_laplacian(pairs, params)
+            k_fr = _alignment_matrix(lap_t, params) * ((1.0 - e) / params.alpha_r)
+        else:
+            k_fr = _friction_matrix(pairs, params) * ((1.0 - e) / params.alpha_r)
         friction_solve = _spd_solver(k_fr + jnp.eye(k_fr.shape[0], dtype=k_fr.dtype))
     if static.rotational_noise:
         noise = jnp.sqrt(2.0 * params.noise * h) * jax.random.normal(
@@ -1003,7 +1101,7 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     else:
         u, omega, theta = _rotational_substeps(*args)
     roll = params.alpha_s * params.radius * jnp.cross(theta, _Z)[:, :2]
-    if static.contact_friction:  # friction force of the mean Omega over the step (it is linear in Omega)
+    if static.contact_friction and not align:  # friction force of the mean Omega over the step (linear in Omega)
         force = force + _contact_friction(pairs, theta / dt, params)[0][:, :2]
     if static.hydrodynamics:  # advection by the neighbours' flow over the step (mean Omega_j)
         roll = roll + params.hydro * dt * _rotlet_velocity(kern, theta / dt, params.radius)
@@ -1012,7 +1110,9 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     # roll outside the implicit solve (as before) let a roller displaced by more than ~a/25
     # per step pass through its neighbour; a per-particle (Jacobi) K instead of L would
     # also damp the free motion of a pushing pair by alpha_t/(alpha_t + dt K).
-    r = state.r + _implicit_solve((pp.k_xx, pp.k_xy, pp.k_yy), params, dt, params.alpha_t * roll + dt * force)
+    # alignment friction: F = -L dr/dt on the whole step displacement, inside the solve
+    r = state.r + _implicit_solve((pp.k_xx, pp.k_xy, pp.k_yy), params, dt, params.alpha_t * roll + dt * force,
+                                  extra=lap_t if align else None)
     return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key)
 
 

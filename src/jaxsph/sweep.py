@@ -29,7 +29,9 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               disc_radius = "1.2 mm" (optional), hydro = 0.0 (rollers: strength of the
               wall-rotlet hydrodynamic coupling, reduced.roller_wall_flow; > 0 switches it on),
               friction = 0.0 (rollers: tangential contact friction gamma_c / alpha_t,
-              reduced.roller_contact_friction; > 0 switches it on)
+              reduced.roller_contact_friction; > 0 switches it on),
+              friction_mode = "full" (or "alignment": only the rolling-alignment part,
+              reduced.roller_alignment_friction)
     [time]    steps_per_period = 40, n_sub = 10, n_periods = 60, window_periods = 20
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
@@ -65,7 +67,8 @@ TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is tr
 _SECTIONS = {
     "model": {"kind", "n", "seed"},
     "params": {"radius", "moment", "alpha_s", "viscosity", "alpha_t", "alpha_r", "alpha_r_factor",
-               "inertia_factor", "kappa", "noise", "disc_radius", "hydro", "friction"},
+               "inertia_factor", "kappa", "noise", "disc_radius", "hydro", "friction",
+               "friction_mode"},
     "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
     "grid": set(GRID_KEYS),
 }
@@ -88,6 +91,7 @@ class SweepConfig:
     noise: float = 0.0
     hydro: float = 0.0  # wall-rotlet coupling strength (rollers)
     friction: float = 0.0  # contact friction gamma_c / alpha_t (rollers)
+    friction_mode: str = "full"  # reduced.ReducedStatic.friction_mode
     disc_radius: Optional[float] = None
     steps_per_period: int = 40
     n_sub: int = 10
@@ -146,6 +150,10 @@ def config_from_dict(d: dict) -> SweepConfig:
     for k in ("alpha_s", "alpha_r_factor", "noise", "hydro", "friction"):
         if k in p:
             kw[k] = _num(p[k], f"params.{k}", 0.0)
+    if "friction_mode" in p:
+        if p["friction_mode"] not in R.FRICTION_MODES:
+            raise ConfigError(f"params.friction_mode: {p['friction_mode']!r}; allowed: {', '.join(R.FRICTION_MODES)}")
+        kw["friction_mode"] = p["friction_mode"]
     if "inertia_factor" in p:
         kw["inertia_factor"] = _num(p["inertia_factor"], "params.inertia_factor", 0.0)
         if kw["inertia_factor"] <= 0:
@@ -214,7 +222,7 @@ def build_model(cfg: SweepConfig, dtype=None):
         if cfg.kind != "rollers":
             raise ConfigError("params.friction: the contact friction is a rollers term; use 0 for spinners")
         p = p._replace(friction=jnp.asarray(cfg.friction, p.f.dtype))
-        st = dataclasses.replace(st, contact_friction=True)
+        st = dataclasses.replace(st, contact_friction=True, friction_mode=cfg.friction_mode)
     # every grid point shares one static (one compilation): raise n_sub so that the sub-step
     # resolves the fastest rotation of the grid (reduced.required_n_sub; under-resolved
     # sub-steps made lone rollers roll spuriously at low f / high H0)
