@@ -877,6 +877,8 @@ def roller_contact_friction(r, omega, params, wall_coupling=True):
     0.59). Exploratory variants (not in the code): without the vertical sliding the speed is
     kept but order appears at 10-25 Hz only (|phi_R| 0.56-0.95) and not at 40-60 Hz (0.15-0.48);
     with the rolling-velocity (wall coupling) part alone, |phi_R| <= 0.57 at 40-60 Hz, 50 Oe.
+    That part alone, with the translation it drives, is ReducedStatic.friction_mode =
+    "alignment" (roller_alignment_friction, measured there).
     The 4x4 grid of calibrate/sweep_rollers_alignment.toml (friction 10):
     tests/test_reduced_alignment.py::test_rollers_phase_order_alignment_4x4 (strict xfail).
     """
@@ -911,7 +913,7 @@ def _alignment_matrix(lap, params):
     n2 = lap.shape[0]
     n = n2 // 2
     eye = jnp.eye(n2, dtype=lap.dtype)
-    g = lap @ jnp.linalg.solve(eye + lap / params.alpha_t, eye)
+    g = lap @ _spd_solver(eye + lap / params.alpha_t)(eye)  # Cholesky (or CG), as the other implicit solves
     g = 0.5 * (g + g.T)
     c2 = (params.alpha_s * params.radius) ** 2
     g_xx, g_xy, g_yx, g_yy = g[:n, :n], g[:n, n:], g[n:, :n], g[n:, n:]
@@ -955,7 +957,22 @@ def roller_alignment_friction(r, omega, params):
     (``_alignment_matrix``), implicit in each rotational sub-step. Both are stable for any
     coefficient: the effective pair friction saturates at gamma_c/(1 + 2 gamma_c/alpha_t) -> alpha_t/2
     (the pair then slides no more: tangential velocities equal), so params.friction >> 1 means
-    "no relative tangential sliding at contact" rather than an ever stronger torque.
+    "no relative tangential sliding at contact" rather than an ever stronger torque. The
+    torque is then at most ~alpha_s^2 a^2 alpha_t/2 per contact, 1.7e-3 alpha_r with the sweep
+    configs' alpha_r x 20: a weak alignment. (An exploratory form that left the translation out
+    of the slip and added the force explicitly has an unbounded torque ~ params.friction, but a
+    roller pushed by it moves params.friction times faster than the slip it opposes; it went
+    NaN at params.friction = 300.)
+
+    Measured (calibrate/sweep_rollers_hydro.toml with friction_mode = "alignment", N = 64, 150
+    periods, last 50; f = 10, 25, 40, 60 Hz): no gas -> flock -> vortex order.
+    friction 0.3: 50 Oe |phi_R| 0.56, 0.43, 0.40, 0.16 at 0.09, 0.52, 2.5, 5.3 mm/s;
+                  75 Oe 0.38, 0.20, 0.24, 0.53 at 0.18, 1.9, 3.0, 4.7 mm/s;
+    friction 3:   50 Oe 0.82, 0.42, 0.48, 0.17 at 0.44, 0.72, 2.7, 5.4 mm/s;
+                  75 Oe 0.38, 0.21, 0.54, 0.50 at 0.20, 1.9, 3.6, 4.3 mm/s;
+    friction 30:  50 Oe 0.34, 0.25, 0.46, 0.13 at 0.06, 0.76, 2.9, 5.0 mm/s;
+                  75 Oe 0.33, 0.23, 0.25, 0.53 at 0.20, 1.9, 3.5, 4.0 mm/s
+    (without friction, 50 Oe: 0.53, 0.32, 0.38, 0.18): the speeds are kept, the order barely moves.
     """
     pairs = _roller_pairs(r)
     lap = _tangential_laplacian(pairs, params)
