@@ -970,6 +970,8 @@ def roller_alignment_friction(r, omega, params):
                   75 Oe 0.38, 0.20, 0.24, 0.53 at 0.18, 1.9, 3.0, 4.7 mm/s;
     friction 3:   50 Oe 0.82, 0.42, 0.48, 0.17 at 0.44, 0.72, 2.7, 5.4 mm/s;
                   75 Oe 0.38, 0.21, 0.54, 0.50 at 0.20, 1.9, 3.6, 4.3 mm/s;
+                  seed 1: 50 Oe 0.61, 0.39, 0.79, 0.17 at 0.17, 0.60, 3.9, 5.4 mm/s,
+                  75 Oe 0.33, 0.21, 0.28, 0.36;
     friction 30:  50 Oe 0.34, 0.25, 0.46, 0.13 at 0.06, 0.76, 2.9, 5.0 mm/s;
                   75 Oe 0.33, 0.23, 0.25, 0.53 at 0.20, 1.9, 3.5, 4.0 mm/s
     (without friction, 50 Oe: 0.53, 0.32, 0.38, 0.18): the speeds are kept, the order barely moves.
