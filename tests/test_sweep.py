@@ -127,6 +127,18 @@ def test_hydro_switches_on_the_wall_rotlet_coupling(small_cfg, tmp_path):
     assert hst.hydrodynamics and float(hp.hydro) == 2.0
 
 
+def test_spinner_sweeps_default_to_the_spinners_resolution(tmp_path):
+    """Without time.steps_per_period a spinner sweep takes spinners_scene's default (320), rollers 40."""
+    body = SMALL.replace("steps_per_period = 10\n", "")
+    p = tmp_path / "r.toml"
+    p.write_text(body)
+    assert S.load_config(p).steps_per_period == 40
+    p.write_text(body.replace('kind = "rollers"', 'kind = "spinners"'))
+    assert S.load_config(p).steps_per_period == 320
+    p.write_text(SMALL.replace('kind = "rollers"', 'kind = "spinners"'))
+    assert S.load_config(p).steps_per_period == 10  # a stated value wins
+
+
 def test_spinner_sweep_records_imbalance(tmp_path):
     p = tmp_path / "sp.toml"
     p.write_text(SMALL.replace('kind = "rollers"', 'kind = "spinners"').replace('"60 um"', '"45 um"'))

@@ -32,7 +32,7 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               reduced.roller_contact_friction; > 0 switches it on),
               friction_mode = "full" (or "alignment": only the rolling-alignment part,
               reduced.roller_alignment_friction)
-    [time]    steps_per_period = 40, n_sub = 10, n_periods = 60, window_periods = 20
+    [time]    steps_per_period = 40 (spinners: 320), n_sub = 10, n_periods = 60, window_periods = 20
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
     [grid]    f = [10, 20, 30, 40]  (Hz), H0 = [25, 50]  (Oe)   (``--grid`` overrides)
@@ -41,6 +41,7 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import os
 import sys
@@ -164,6 +165,10 @@ def config_from_dict(d: dict) -> SweepConfig:
     for k in ("steps_per_period", "n_sub", "n_periods", "window_periods"):
         if k in t:
             kw[k] = _num(t[k], f"time.{k}", 1, integer=True)
+    if kw.get("kind") == "spinners" and "steps_per_period" not in kw:
+        # the spinners' own default (320: resolves their underdamped contacts, see
+        # reduced.spinners_scene), not the rollers' 40
+        kw["steps_per_period"] = inspect.signature(R.spinners_scene).parameters["steps_per_period"].default
     for k in GRID_KEYS:
         if k in g:
             kw[k] = _grid_values(g[k], k)
