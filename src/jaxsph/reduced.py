@@ -641,15 +641,10 @@ IMPLICIT_FACTOR = "reduced_implicit_factor"  # checkpoint_name of the implicit s
 def _spd_solve(a, b):
     """x = a^-1 b for a symmetric positive definite ``a`` (Cholesky), implicitly differentiated.
 
-    The factor is taken of stop_gradient(a) and jax.lax.custom_linear_solve supplies the
-    derivatives (d x = a^-1 (d b - d a x), reverse mode by one more solve with the same
-    factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
-    made the gradient of a 64 x 64 solve ~700x its forward cost on CPU.
+    ``_spd_solver`` with the factor named IMPLICIT_FACTOR (kept by simulate's per-step remat
+    policy). Callers handle the several-CPU-device case themselves (``_implicit_solve``).
     """
-    c, lower = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
-    factor = (checkpoint_name(c, IMPLICIT_FACTOR), lower)  # kept by simulate's per-step remat policy
-    return jax.lax.custom_linear_solve(lambda x: a @ x, b, solve=lambda _, x: jax.scipy.linalg.cho_solve(factor, x),
-                                       symmetric=True)
+    return _spd_solver(a, name=IMPLICIT_FACTOR)(b)
 
 
 def _dipole_field_matrices(pairs: _Pairs, params):
@@ -812,11 +807,20 @@ def _friction_matrix(pairs: _Pairs, params):
     return jnp.transpose(k, (0, 2, 1, 3)).reshape(3 * n_rows, 3 * n_rows)
 
 
-def _spd_solver(a):
-    """b -> a^-1 b for a symmetric positive definite ``a``, factored once (see ``_spd_solve``)."""
+def _spd_solver(a, name=None):
+    """b -> a^-1 b for a symmetric positive definite ``a``, factored once, implicitly differentiated.
+
+    The factor is taken of stop_gradient(a) and jax.lax.custom_linear_solve supplies the
+    derivatives (d x = a^-1 (d b - d a x), reverse mode by one more solve with the same
+    factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
+    made the gradient of a 64 x 64 solve ~700x its forward cost on CPU. ``name``: a
+    checkpoint_name for the factor. With several CPU devices (``_lapack_may_deadlock``) a
+    matrix-free CG (tolerance 1e-8) replaces the Cholesky.
+    """
     if _lapack_may_deadlock():
         return lambda b: jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=b, tol=1e-8, maxiter=500)[0]
-    factor = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
+    c, lower = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
+    factor = (c if name is None else checkpoint_name(c, name), lower)
     return lambda b: jax.lax.custom_linear_solve(lambda x: a @ x, b, symmetric=True,
                                                  solve=lambda _, x: jax.scipy.linalg.cho_solve(factor, x))
 
