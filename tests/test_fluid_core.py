@@ -57,7 +57,7 @@ def _poiseuille_rollout(n_steps):
     sc = scenes.poiseuille(dim=2, n=10, n_periodic=8, dtype="float64")
     dt = time_step_limits(sc.state, sc.params, sc.static)["dt"]
     nbr_fn = neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static))
-    nbrs = nbr_fn.allocate(sc.state.particles.r, extra_capacity=8)
+    nbrs = neighbors.allocate(nbr_fn, sc.state.particles.r, extra_capacity=8)
     rollout = make_rollout(sc.static, n_steps)
 
     def observable(params):
@@ -84,7 +84,7 @@ def test_vmap_over_viscosity_equals_separate_runs():
     sc = scenes.poiseuille(dim=2, n=10, n_periodic=8)
     dt = time_step_limits(sc.state, sc.params, sc.static)["dt"]
     nbr_fn = neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static))
-    nbrs = nbr_fn.allocate(sc.state.particles.r, extra_capacity=8)
+    nbrs = neighbors.allocate(nbr_fn, sc.state.particles.r, extra_capacity=8)
     rollout = jax.jit(make_rollout(sc.static, 100))
     nus = jnp.asarray([1e-6, 2e-6], jnp.float32)
     batched = jax.vmap(lambda nu: rollout(sc.state, nbrs, sc.params._replace(nu=nu), dt)[0].particles.v)(nus)

@@ -181,8 +181,8 @@ def test_roller_displacement_gradients_match_finite_differences(x64):
     sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype="float64")
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
     dt, _ = roller_dt(sc, drv)
-    nbrs = neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)).allocate(
-        sc.state.sim.particles.r, extra_capacity=8)
+    nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
+                              sc.state.sim.particles.r, extra_capacity=8)
     roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 200, remat=True)
     u = jnp.asarray([math.cos(math.pi / 6), math.sin(math.pi / 6)])
 
@@ -311,4 +311,88 @@ def test_wall_rolling_scene_holds_the_height_and_rolls_forward():
 def test_wall_rolling_bad_input(kw, match):
     with pytest.raises(ConfigError, match=match) as e:
         roller_cases.wall_rolling(**kw)
+    assert "\n" not in str(e.value)
+
+
+# ----------------------------------------------------------------------------- contact friction
+def _friction_wall(zeta=0.7, s_f=1.1, dtype=None):
+    return contact.make_wall(0.0, 10.0, h_res=1.0, lubrication="film", friction=zeta, friction_height=s_f,
+                             dtype=dtype)
+
+
+def test_contact_friction_dissipates_vanishes_for_rolling_and_scales_with_the_load(x64):
+    """Force -zeta 6 pi mu a (s_f/s)^25 v_c at the contact point, torque (-a z) x F (contact
+    docstring, 3.): power F.U + T.Omega = -gamma |v_c|^2 for random motions; no force for rolling
+    without slip (U = a Omega x z) or for spin about z; factor (s_f/s)^25 against the height."""
+    wall = _friction_wall()
+    rng = np.random.default_rng(3)
+    a, mu, n = 1.0, 0.7, 64
+    R = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(1.05, 1.2, n)])
+    V, om = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    F, T = (np.asarray(x) for x in contact.friction_forces(jnp.asarray(R), jnp.asarray(V), jnp.asarray(om), a,
+                                                           wall, mu))
+    gamma = 0.7 * 6 * math.pi * mu * a * (1.1 / R[:, 2]) ** 25
+    v_c = V.copy()
+    v_c[:, 2] = 0.0
+    v_c -= a * np.cross(om, [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(F, -gamma[:, None] * v_c, rtol=1e-12)
+    np.testing.assert_allclose((F * V).sum(1) + (T * om).sum(1), -gamma * (v_c**2).sum(1), rtol=1e-10)
+    assert np.all(F[:, 2] == 0)
+    # rolling without slip, plus any normal velocity and spin about z: no friction
+    V_roll = a * np.cross(om, [0.0, 0.0, 1.0]) + np.array([0.0, 0.0, 1.0]) * V[:, 2:3]
+    F0, T0 = contact.friction_forces(jnp.asarray(R), jnp.asarray(V_roll), jnp.asarray(om), a, wall, mu)
+    assert float(jnp.abs(F0).max()) < 1e-12 and float(jnp.abs(T0).max()) < 1e-12
+    # a sphere sliding along +x without spin is braked and spun up about +y, towards rolling along +x
+    F1, T1 = contact.friction_forces(jnp.asarray([[0.0, 0.0, 1.1]]), jnp.asarray([[1.0, 0.0, 0.0]]),
+                                     jnp.zeros((1, 3)), a, wall, mu)
+    assert float(F1[0, 0]) < 0 and float(T1[0, 1]) > 0  # a Omega x z = +x for Omega along +y
+    np.testing.assert_allclose(float(-F1[0, 0]), 0.7 * 6 * math.pi * mu, rtol=1e-12)  # load factor 1 at s_f
+    off = contact.make_wall(0.0, 10.0, h_res=1.0, lubrication="film")
+    assert off.friction is None
+    F2, T2 = contact.friction_forces(jnp.asarray(R), jnp.asarray(V), jnp.asarray(om), a, off, mu)
+    assert float(jnp.abs(F2).max()) == 0 and float(jnp.abs(T2).max()) == 0
+
+
+def test_friction_for_slip_inverts_the_quasi_steady_rolling_speed():
+    """(f_tr + zeta) / (f_tt + zeta) = slip with the exact gap resistances; at the rest gap
+    zeta = 0.698 for slip 0.275 (f_tt 2.281, f_tr 0.1216); slips outside (smooth value, 1) refused."""
+    gap = contact.rest_height(1.0, 10.0, 1.0) - 1.0
+    tt, tr, _, _ = contact.stokes_wall_resistance(gap)
+    for slip in (0.1, 0.275, 0.9):
+        z = contact.friction_for_slip(slip, gap)
+        assert z > 0
+        np.testing.assert_allclose((tr + z) / (tt + z), slip, rtol=1e-12)
+    np.testing.assert_allclose(contact.friction_for_slip(0.275, gap), 0.698, atol=1e-3)
+    for bad in (0.05, 1.0):
+        with pytest.raises(ConfigError, match="slip") as e:
+            contact.friction_for_slip(bad, gap)
+        assert "\n" not in str(e.value)
+
+
+def test_contact_friction_enters_the_time_step_and_bad_values_are_refused():
+    """The friction's damping joins contact_damping (M / gamma, I / (a^2 gamma)); a large zeta
+    lowers the step; a negative or non-finite zeta, or zeta > 0 without a reference height, is a
+    one-line ConfigError; the scenes' default is no friction."""
+    kw = dict(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5)
+    sc0 = roller_cases.single_roller(**kw)
+    assert sc0.ext.wall.friction is None
+    sc = roller_cases.single_roller(wall_friction=200.0, **kw)
+    np.testing.assert_allclose(float(sc.ext.wall.friction_height), contact.rest_height(1.0, 10.0, 1.0), rtol=1e-6)
+    w = 2 * math.pi * float(sc.ext.freq)
+    lim0, lim = (timestep.colloid_time_step_limits(s.state, s.params, s.static, s.bodies, s.ext, speed=w)
+                 for s in (sc0, sc))
+    assert lim["contact_damping"] < 0.5 * lim0["contact_damping"]
+    # the bound is the smaller of M / (c_t + gamma) and I / (c_r + a^2 gamma) at the dipped height
+    s = float(sc.state.colloids.R[0, 2] - sc.ext.wall.z)
+    s = 1.0 + 0.5 * (s - 1.0)
+    ct, cr, _ = contact.lubrication_coefficients(s, 1.0, sc.ext.wall, 1.0)
+    gt, gr = contact.friction_coefficients(s, 1.0, sc.ext.wall, 1.0)
+    M, I = float(sc.bodies.mass[0]), float(sc.bodies.inertia[0])
+    np.testing.assert_allclose(lim["contact_damping"], 0.5 * min(M / (ct + gt), I / (cr + gr)), rtol=1e-5)
+    for bad, match in ((-1.0, "friction"), (float("nan"), "friction")):
+        with pytest.raises(ConfigError, match=match) as e:
+            roller_cases.single_roller(wall_friction=bad, **kw)
+        assert "\n" not in str(e.value)
+    with pytest.raises(ConfigError, match="friction_height") as e:
+        contact.make_wall(0.0, 1.0, friction=0.5)
     assert "\n" not in str(e.value)

@@ -425,9 +425,12 @@ def plot_result(path, result: FitResult, curves: dict):
     a.set_xlabel(curves.get("xlabel", "x"))
     a.set_ylabel(curves.get("ylabel", "y"))
     txt = "\n".join(f"{n} = {v:.4g} ± {e:.2g}" for n, v, e in zip(result.names, result.values, result.stderr))
-    a.text(0.98, 0.02, txt, transform=a.transAxes, ha="right", va="bottom", fontsize=8)
     a.legend(fontsize=8)
     b.semilogy(np.arange(len(result.loss_history)), np.maximum(result.loss_history, 1e-300), "-o", ms=3)
+    # the fitted values go on the loss panel, top right (the loss falls from the top left), so
+    # that they cannot cover the data or the legend of the left panel
+    b.text(0.98, 0.98, txt, transform=b.transAxes, ha="right", va="top", fontsize=8,
+           bbox=dict(facecolor="white", edgecolor="0.7", alpha=0.9))
     b.set_xlabel("iteration")
     b.set_ylabel("loss")
     fig.tight_layout()

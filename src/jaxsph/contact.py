@@ -84,9 +84,29 @@ The choice made here (two parts)
    delta = 1e-30 a). The paper's slipping factor 0.25-0.3 cannot come from the lubrication of a
    smooth sphere at any physical gap; it needs something this model does not have (contact
    friction with the substrate, roughness, or a different definition of the velocity).
-   There is no Coulomb friction here: the slip that comes out is a prediction of the
+   Without the optional contact friction (3.) the slip that comes out is a prediction of the
    resolved SPH fluid plus the gap model, not an input.
-Not modelled: wall friction, surface roughness, magnetic images, inertia in the gap.
+3. **Optional contact friction with the substrate** (``Wall.friction`` = zeta, default off).
+   Real spheres touch the glass through surface asperities. The contact point of the sphere,
+   at -a n from the centre, slides over the wall at v_c = U_t - a Omega x n (zero for rolling
+   without slip). A rate-proportional friction proportional to the contact load acts there:
+
+       F_f = -zeta 6 pi mu a (s_f / s)^(p + 1) v_c,      T_f = (-a n) x F_f,
+
+   with s_f (``Wall.friction_height``) the height at which the load factor is 1: the scenes put
+   it at the contact rest height, so (s_f / s)^(p + 1) = F_n(s) / F_n(s_f) is the normal
+   contact force over the weight it carries at rest, and the friction fades as the sphere lifts
+   (the paper ties its slip to lifting). It dissipates, F_f . U + T_f . Omega = -|F_f|^2 /
+   (zeta 6 pi mu a (s_f/s)^(p+1)) <= 0, and it does not resist spin about the wall normal. A
+   quasi-steady force-free sphere spun at Omega then rolls at
+
+       U / (Omega a) = (f_tr + zeta) / (f_tt + zeta)
+
+   (per 6 pi mu a, with the gap resistances f of the film / Stokes model), so zeta sets the slip:
+   at the rest gap delta = 0.0965 a (exact f_tt = 2.281, f_tr = 0.1216) zeta = 0.70 gives 0.275,
+   the middle of the paper's 0.25-0.3, and zeta -> infinity gives rolling without slip. zeta is
+   a stated input (a calibration), not a prediction; ``friction_for_slip`` inverts the relation.
+Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)
 -------------------------------------------------------------
@@ -128,7 +148,9 @@ class Wall(NamedTuple):
     z: position of the wall plane along the last axis [m]; f_contact: normal force at
     contact, s = a [N] (0 switches the contact off); h_res: film thickness the SPH resolves
     [m] (the unresolved film is thinner); lubrication: 1.0 on, 0.0 off; stokes: 1.0 for the
-    'stokes' model (exact sphere-wall resistance difference), 0.0 for the leading-log 'film'.
+    'stokes' model (exact sphere-wall resistance difference), 0.0 for the leading-log 'film';
+    friction, friction_height: the optional contact friction zeta and its reference height s_f [m]
+    (both None when off).
     """
 
     z: object
@@ -136,6 +158,8 @@ class Wall(NamedTuple):
     h_res: object = None
     lubrication: object = None
     stokes: object = None
+    friction: object = None  # zeta of the contact friction (module docstring, 3.); None = off
+    friction_height: object = None  # s_f [m]: height where the friction's load factor is 1
 
 
 # the unresolved-gap models (module docstring): name -> (lubrication flag, stokes flag)
@@ -145,10 +169,21 @@ STOKES_H_RES = 0.7  # default h_res / a of the 'stokes' model (module docstring)
 FILM_H_RES = 1.0  # default h_res / a of the 'film' model in the roller scenes: the whole inner region
 
 
-def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=None):
+def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=None, friction=0.0,
+              friction_height=None):
     """lubrication: False/'off', True/'film' or 'stokes' (``LUBRICATION_MODELS``); with 'stokes'
-    pass the colloid radius so that h_res <= STOKES_GAP_MAX a can be checked."""
+    pass the colloid radius so that h_res <= STOKES_GAP_MAX a can be checked. friction: zeta >= 0
+    of the contact friction (0 = off, the default); with zeta > 0, friction_height s_f > 0 [m]
+    (module docstring, 3.)."""
     from jaxsph.errors import ConfigError
+
+    if not (isinstance(friction, (int, float)) and math.isfinite(friction) and friction >= 0):
+        raise ConfigError(f"contact wall friction = {friction!r}: the friction coefficient zeta must be a finite "
+                          "number >= 0 (0 = no contact friction)")
+    if friction > 0 and not (isinstance(friction_height, (int, float)) and math.isfinite(friction_height)
+                             and friction_height > 0):
+        raise ConfigError(f"contact wall friction_height = {friction_height!r}: with friction > 0 the reference "
+                          "height s_f must be a finite length > 0 (the contact rest height of the colloid centre)")
 
     if not (math.isfinite(z) and math.isfinite(f_contact) and f_contact >= 0):
         raise ConfigError(f"contact wall z = {z!r}, f_contact = {f_contact!r}: must be finite, f_contact >= 0")
@@ -166,7 +201,8 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
                           f"{STOKES_GAP_MAX} a = {STOKES_GAP_MAX * radius:g} (its tabulated range)")
     dtype = dtype or jnp.zeros(()).dtype
     f = lambda x: jnp.asarray(x, dtype)
-    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes))
+    fr = (f(friction), f(friction_height)) if friction > 0 else (None, None)
+    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), *fr)
 
 
 # Exact Stokes resistance of a sphere moving parallel to a plane wall, at gap delta / a (the
@@ -273,6 +309,43 @@ def lubrication_forces(R, V, omega, radius, wall: Wall, mu):
     T = (six * a * d_tr)[:, None] * jnp.cross(jnp.broadcast_to(n, ut.shape), ut) \
         - (8.0 * jnp.pi * mu * a**3 * d_rr)[:, None] * om_t
     return F, T
+
+
+def friction_forces(R, V, omega, radius, wall: Wall, mu, power: int = POWER):
+    """Force and torque of the contact friction (module docstring, 3.), (nc, 3) each [N, N m].
+    Zero when the wall has no friction (``wall.friction`` None)."""
+    if wall.friction is None:
+        return jnp.zeros_like(V), jnp.zeros_like(omega)
+    a = jnp.broadcast_to(radius, R.shape[:1])
+    s = jnp.maximum(wall_gap_height(R, wall), 1e-3 * a)
+    n = jnp.zeros((3,), R.dtype).at[2].set(1.0)
+    gamma = wall.friction * 6.0 * jnp.pi * mu * a * (wall.friction_height / s) ** (power + 1)
+    v_c = V.at[:, 2].set(0.0) - a[:, None] * jnp.cross(omega, n)
+    F = -gamma[:, None] * v_c
+    T = jnp.cross(-a[:, None] * n, F)
+    return F, T
+
+
+def friction_coefficients(s, radius, wall: Wall, mu, power: int = POWER):
+    """(translational, rotational) damping coefficients of the contact friction at height s [m],
+    for the time step: gamma and a^2 gamma (0, 0 when off)."""
+    if wall.friction is None:
+        return 0.0, 0.0
+    gamma = float(wall.friction) * 6 * math.pi * mu * radius * (float(wall.friction_height) / s) ** (power + 1)
+    return gamma, radius**2 * gamma
+
+
+def friction_for_slip(slip, gap):
+    """The zeta at which a quasi-steady force-free sphere at delta / a = gap, spun at Omega, rolls
+    at U / (Omega a) = slip with the exact Stokes gap resistances: (f_tr + zeta) / (f_tt + zeta)
+    = slip (module docstring, 3.). slip must lie between f_tr / f_tt and 1."""
+    from jaxsph.errors import ConfigError
+
+    tt, tr, _, _ = stokes_wall_resistance(gap)
+    if not (tr / tt < slip < 1.0):
+        raise ConfigError(f"slip = {slip!r}: must lie between the smooth-sphere value {tr / tt:.4g} at gap "
+                          f"{gap:g} a and 1 (rolling without slip)")
+    return (slip * tt - tr) / (1.0 - slip)
 
 
 def lubrication_coefficients(s, radius, wall: Wall, mu):

@@ -215,7 +215,7 @@ class Simulator:
         self._prime = jax.jit(prime)
 
     def allocate(self, state: SimState):
-        return self.neighbor_fn.allocate(state.particles.r, extra_capacity=self.extra_capacity)
+        return neighbors.allocate(self.neighbor_fn, state.particles.r, self.extra_capacity)
 
     def prime(self, state: SimState, nbrs) -> SimState:
         """Compute a_n (and wall densities) for a state that has not been stepped yet."""

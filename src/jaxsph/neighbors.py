@@ -13,7 +13,9 @@ We use jax-md's Dense format: an (N, K) index array padded with N.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -52,6 +54,24 @@ def make_neighbor_fn(static: Static, settings: NeighborSettings):
     )
 
 
+@contextlib.contextmanager
+def _quiet_index_casts():
+    """Silence one known warning raised while jax-md builds or updates a list: under float64 (x64)
+    its cell-list scatter writes int64 indices into an int32 array, which jax flags as a
+    FutureWarning on every trace. The values are indices below 2^31; the cast is harmless. Only
+    that message is filtered, and only inside jax-md's calls, so jaxsph's own scatters still warn."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="scatter inputs have incompatible types", category=FutureWarning)
+        yield
+
+
+def allocate(neighbor_fn, r, extra_capacity=0):
+    """A new list for positions r (host side), with ``extra_capacity`` spare slots per particle."""
+    with _quiet_index_casts():
+        return neighbor_fn.allocate(r, extra_capacity=extra_capacity)
+
+
 def update(nbrs, r):
     """Update inside a traced step; no gradient flows through the integer index array."""
-    return nbrs.update(jax.lax.stop_gradient(r))
+    with _quiet_index_casts():
+        return nbrs.update(jax.lax.stop_gradient(r))

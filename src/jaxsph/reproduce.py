@@ -194,6 +194,7 @@ class Runs:
         t0 = time.perf_counter()
         cs, (t, R, om, _) = VR.run_roller(scene, n_steps, dt)
         wall = time.perf_counter() - t0
+        R = VR.unwrap_track(R, scene.static.box)  # a fast roller crosses the periodic cell
         R0 = np.asarray(scene.state.colloids.R[0], np.float64)
         z_wall = float(scene.ext.wall.z)
         res = VR.analyse_roller(t, R, om, R0, period=period, radius=1.0, z_wall=z_wall, s_rest=float(R0[2]) - z_wall,
@@ -203,7 +204,8 @@ class Runs:
         return dict(kind="single_roller", t=t, R=R, omega=om, R0=R0, z_wall=z_wall, period=period, drive=dict(drv),
                     res=res, dt=dt, n_steps=n_steps, wall=wall, n_particles=int(scene.static.n),
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
-                    fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid], unstable_at=None)
+                    fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
+                    R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), unstable_at=None)
 
     def _roller_model(self, f, h0):
         """(state0, params, static) of a roller phase from the --params sweep config."""
@@ -666,10 +668,11 @@ def _plot_fig4(run, out_dir):
     a1.set_title("single roller: path of the centre", fontsize=9)
     a1.legend(fontsize=8)
     r, v = run["fluid_r"], run["fluid_v"]
-    zc = run["R"][-1, 2]
+    c = run["R_end_in_box"]  # the fluid positions are in the periodic box, the track is unwrapped
+    zc = c[2]
     sl = np.abs(r[:, 2] - zc) < run["dx"]
     a2.quiver(r[sl, 0], r[sl, 1], v[sl, 0], v[sl, 1], np.hypot(v[sl, 0], v[sl, 1]), cmap="viridis")
-    a2.add_patch(plt.Circle((run["R"][-1, 0], run["R"][-1, 1]), 1.0, fill=False, color="r"))
+    a2.add_patch(plt.Circle((c[0], c[1]), 1.0, fill=False, color="r"))
     a2.set_aspect("equal")
     a2.set_xlabel("x / a")
     a2.set_ylabel("y / a")

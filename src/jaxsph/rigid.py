@@ -243,6 +243,10 @@ def external_forces(col: Colloids, bodies: Bodies, ext: External, params: Params
             f_l, t_l = contact.lubrication_forces(col.R, col.V, col.omega, bodies.radius, ext.wall,
                                                   params.rho0 * params.nu)
             force, torque = force + f_l, torque + t_l
+        if ext.wall.friction is not None and dim == 3:
+            f_f, t_f = contact.friction_forces(col.R, col.V, col.omega, bodies.radius, ext.wall,
+                                               params.rho0 * params.nu)
+            force, torque = force + f_f, torque + t_f
     if ext.force is not None:
         force = force + ext.force
     return force, torque
@@ -439,7 +443,7 @@ class CoupledSimulator:
         self._prime = jax.jit(make_coupled_prime(static, bodies))
 
     def allocate(self, cs: CoupledState):
-        return self.neighbor_fn.allocate(cs.sim.particles.r, extra_capacity=self.extra_capacity)
+        return neighbors.allocate(self.neighbor_fn, cs.sim.particles.r, self.extra_capacity)
 
     def advance(self, cs: CoupledState, nbrs, n_steps: int):
         fresh = int(cs.sim.step) == 0

@@ -15,7 +15,8 @@ With rigid colloids (``colloid_time_step_limits``) four more limits join them:
                      bound; l = 2a/25 with the pair speed 2 v for the colloid-colloid steric)
 * contact_stiffness: dt <= 0.2 sqrt(M / k)     (the contact spring k at contact is resolved)
 * contact_damping:   dt <= 0.5 M / c           (explicit lubrication drag c of the unresolved
-                     film at the current gap, translational / squeeze / rotational (I / c))
+                     film at the current gap plus the optional contact friction,
+                     translational / squeeze / rotational (I / c))
 
 (see ``jaxsph.contact`` for the ranges and stiffnesses). In the scenes the SPH limits
 govern; a user dt above any limit is refused (one-line ConfigError naming the limit).
@@ -108,10 +109,12 @@ def colloid_time_step_limits(state, params, static, bodies, ext, *, speed: float
         if k > 0:
             stiff = min(stiff, math.sqrt(float(mass.min()) / k))
     damp = math.inf
-    if wall is not None and wall.lubrication is not None and float(wall.lubrication) > 0:
+    lubricated = wall is not None and wall.lubrication is not None and float(wall.lubrication) > 0
+    if lubricated or (wall is not None and getattr(wall, "friction", None) is not None):
         if static.dim != 3:
-            raise ConfigError(f"contact wall: the lubrication film model is 3D only (sphere on a plane); "
-                              f"this scene is {static.dim}D: make the wall with lubrication=False")
+            raise ConfigError(f"contact wall: the lubrication film model and the contact friction are 3D only "
+                              f"(sphere on a plane); this scene is {static.dim}D: make the wall with "
+                              f"lubrication=False and friction=0")
         s = np.asarray(state.colloids.R, np.float64)[:, -1] - float(wall.z)
         # the squeeze coefficient grows as 1/gap: bound it at half the present gap, below which
         # the steep contact push keeps the body (the rollers dip by ~10 % of their gap)
@@ -124,7 +127,10 @@ def colloid_time_step_limits(state, params, static, bodies, ext, *, speed: float
         ft = np.broadcast_to(ft, (nc, static.dim))
         fr = np.asarray(bodies.free_rot, np.float64)
         for i in range(nc):
-            ct, cr, cn = contact.lubrication_coefficients(float(s[i]), float(radius[i]), wall, mu)
+            ct, cr, cn = contact.lubrication_coefficients(float(s[i]), float(radius[i]), wall, mu) \
+                if lubricated else (0.0, 0.0, 0.0)
+            gt, gr = contact.friction_coefficients(float(s[i]), float(radius[i]), wall, mu)
+            ct, cr = ct + gt, cr + gr
             for c, mm in ((ct * (ft[i, :-1].max() > 0), mass[i]), (cn * (ft[i, -1] > 0), mass[i]),
                           (cr * (fr[i] > 0), inertia[i])):
                 if c > 0:

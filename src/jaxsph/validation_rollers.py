@@ -112,8 +112,22 @@ def run_roller(sc, n_steps, dt, chunk=500):
     return advance_recorded(sc, dt, max(1, int(n_steps)), rec, chunk)
 
 
-def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_deg, skip_periods=1):
-    """Straightness, turns per period, slip factors and heights from a recorded roller track."""
+def unwrap_track(R, box):
+    """A recorded centre track (n, 3) made continuous across the periodic x and y of ``box``
+    (the minimum-image step between frames; frames must be closer than half a box apart)."""
+    R = np.array(R, np.float64)
+    L = np.asarray(box, np.float64)[:2]
+    d = np.diff(R[:, :2], axis=0)
+    d -= L * np.round(d / L)
+    R[1:, :2] = R[0, :2] + np.cumsum(d, axis=0)
+    return R
+
+
+def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_deg, skip_periods=1, box=None):
+    """Straightness, turns per period, slip factors and heights from a recorded roller track
+    (unwrapped across the periodic box first when ``box`` is given)."""
+    if box is not None:
+        R = unwrap_track(R, box)
     w = 2 * math.pi / period
     p = R[:, :2] - R0[:2]
     chord = p[-1]
@@ -159,7 +173,7 @@ def single_roller(**overrides):
     z_wall = float(sc.ext.wall.z)
     s_rest = float(R0[2]) - z_wall
     res = analyse_roller(t, R, om, R0, period=period, radius=1.0, z_wall=z_wall, s_rest=s_rest,
-                         heading_deg=a["heading"], skip_periods=int(opts["skip_periods"]))
+                         heading_deg=a["heading"], skip_periods=int(opts["skip_periods"]), box=sc.static.box)
     rolls = (0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 0.25
              and res["direction_cos_vs_no_slip_rolling"] >= 0.9)
     out = _result("single_roller", "max lateral deviation from the start-end chord / chord length",
@@ -171,12 +185,15 @@ def single_roller(**overrides):
     return out
 
 
-def wall_rolling_reference(gap, drive="spin"):
+def wall_rolling_reference(gap, drive="spin", friction=0.0):
     """Stokes-theory values at delta / a = gap (``contact.stokes_wall_resistance``, exact tabulation):
     spin -> (U / (Omega a), T / (8 pi mu a^3 Omega)) of the force-free spinning sphere,
     spin_held -> (F / (6 pi mu a^2 Omega), T / (8 pi mu a^3 Omega)), translate -> (F / (6 pi mu a U),
-    T / (6 pi mu a^2 U)); forces and torques as magnitudes of the resistance."""
+    T / (6 pi mu a^2 U)); forces and torques as magnitudes of the resistance. friction: zeta of the
+    contact friction (``contact`` docstring, 3.), which adds zeta to f_tt and f_tr (per 6 pi mu a)
+    and 3/4 zeta to f_rr (per 8 pi mu a^3)."""
     tt, tr, rr, _ = contact.stokes_wall_resistance(gap)
+    tt, tr, rr = tt + friction, tr + friction, rr + 0.75 * friction
     if drive == "spin":
         return tr / tt, rr - 0.75 * tr * tr / tt
     if drive == "spin_held":
@@ -236,13 +253,13 @@ def wall_rolling(**overrides):
         shift = (a["shift"] + k / phases) % 1.0
         sc = sc0 if k == 0 else roller_cases.wall_rolling(**{**scene_kw, "shift": shift})
         runs.append((shift,) + _wall_rolling_run(sc, om, mu, drive, t_end, avg))
-    ref = wall_rolling_reference(gap, drive)
+    ref = wall_rolling_reference(gap, drive, a["wall_friction"])
     names = WALL_ROLLING_NAMES[drive]
     m1 = float(np.mean([r[1] for r in runs]))
     m2 = float(np.mean([r[2] for r in runs]))
     return _result("wall_rolling", f"|{names[0]} / Stokes - 1| (mean over the last {avg:g} of each run and "
                    f"over {phases} lattice phases)", abs(m1 / ref[0] - 1.0), 0.10, drive=drive, gap=gap,
-                   lubrication=a["lubrication"],
+                   lubrication=a["lubrication"], wall_friction=a["wall_friction"],
                    **{names[0]: m1, names[0] + "_stokes": ref[0], names[1]: m2, names[1] + "_stokes": ref[1],
                       "per_phase": [dict(shift=r[0], **{names[0]: r[1], names[1]: r[2]}, window_drift=r[3])
                                     for r in runs]},

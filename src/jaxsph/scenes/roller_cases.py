@@ -96,7 +96,7 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
-                  h_res=0.0, with_colloids=True):
+                  h_res=0.0, with_colloids=True, wall_friction=0.0):
     dim = 3
     periodic = (True, True, False)
     if with_colloids:
@@ -130,11 +130,12 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
         return Scene(make_state(P), params, static)
     weight = (density_ratio - 1.0) * rho0 * 4.0 / 3.0 * math.pi * radius**3 * g
     model, h_res_m = _wall_model(lubrication, h_res, dx, radius)
+    s_eq = contact.rest_height(radius, contact_ratio, 1.0)
+    # the contact friction's load factor is 1 at the rest height (contact docstring, 3.)
     wall = contact.make_wall(pad, contact_ratio * weight, h_res=h_res_m, lubrication=model, radius=radius,
-                             dtype=dtype)
+                             dtype=dtype, friction=wall_friction, friction_height=s_eq)
     # rigid's confinement -2 kappa (R - centre) acts on all three components: centred at the rest
     # height it adds a weak vertical spring 2 kappa (vs the contact stiffness 25 f_c / a)
-    s_eq = contact.rest_height(radius, contact_ratio, 1.0)
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis="z", steric=True, kappa=kappa,
                               centre=[box[0] / 2, box[1] / 2, pad + s_eq], dtype=dtype)._replace(wall=wall)
     return rigid.ColloidScene(rigid.CoupledState(make_state(P), col), params, static, bodies, ext)
@@ -166,14 +167,17 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                   density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 3.0, b0: float = 1.0,
                   tilt: float = 45.0, heading: float = 30.0, g: float = 1.0, contact_ratio: float = 10.0,
                   c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
-                  h_res: float = 0.0, kernel: str = "quintic", h_factor: float = 0.0, dtype: str = "float32") -> rigid.ColloidScene:
+                  h_res: float = 0.0, wall_friction: float = 0.0, kernel: str = "quintic", h_factor: float = 0.0,
+                  dtype: str = "float32") -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
     degrees from z towards the horizontal direction ``heading`` (degrees from x).
     lubrication, h_res: the unresolved-gap model of ``jaxsph.contact`` ('film' by default: the leading-log
     inner region up to h_res = a; 'stokes'; 'off' (or False)); h_res in units of a (h_res = 1/n_radius
-    is the first version's film up to dx)."""
+    is the first version's film up to dx). wall_friction: zeta of the optional contact friction with the
+    substrate (``contact`` docstring, 3.; 0 = off, the default), load factor 1 at the rest height;
+    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(box_x=box_x, box_y=box_y, box_z=box_z, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau,
             b0=b0, g=g, contact_ratio=contact_ratio, c_ratio=c_ratio, nu=nu)
@@ -196,14 +200,15 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     return _roller_scene("single_roller", fluid_all=fluid_all, walls=walls, box=box, pad=pad, h=h, cutoff=cutoff,
                          dx=dx, H=nz * dx, centres=[centre], radius=a, moments=mvec, rho0=rho0, nu=nu, c0=c0, g=g,
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
-                         kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res)
+                         kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
+                         wall_friction=wall_friction)
 
 
 def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int = 7, radius_dx: float = 1.5,
                     density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 2.0,
                     g: float = 1.0, contact_ratio: float = 10.0, kappa: float = 1.0, dipole_ratio: float = 0.23,
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
-                    with_colloids: bool = True, dtype: str = "float32"):
+                    with_colloids: bool = True, wall_friction: float = 0.0, dtype: str = "float32"):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -215,6 +220,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     dipole_ratio = mu0 m / (4 pi d^3 B0) (2e-5 emu, d = 120 um, 50 Oe: 0.23); the steric
     scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
     the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
+    wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off).
     """
     _, dt_ = _common(kernel, dtype, 3)
     _checks(radius_dx=radius_dx, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, g=g,
@@ -251,13 +257,15 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     return _roller_scene("roller_ensemble", fluid_all=fluid_all, walls=walls, box=box, pad=pad, h=h,
                          cutoff=cutoff, dx=dx, H=n_height * dx, centres=centres, radius=a, moments=mom, rho0=rho0,
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
-                         freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids)
+                         freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
+                         wall_friction=wall_friction)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
                  box_x: float = 12.0, box_y: float = 6.0, box_z: float = 4.0, lubrication: str = "film",
-                 h_res: float = 0.0, shift: float = 0.0, pair: bool = True, c_ratio: float = 10.0, nu: float = 1.0,
-                 kernel: str = "quintic", h_factor: float = 0.0, dtype: str = "float32") -> rigid.ColloidScene:
+                 h_res: float = 0.0, shift: float = 0.0, pair: bool = True, wall_friction: float = 0.0,
+                 c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", h_factor: float = 0.0,
+                 dtype: str = "float32") -> rigid.ColloidScene:
     """A neutrally buoyant sphere (radius 1 = n_radius dx, no gravity, no field) held at the
     fixed gap ``gap`` (delta / a: centre at a (1 + gap) above the bottom wall plane) of a
     periodic box of box_x x box_y radii with a no-slip lid at box_z radii.
@@ -277,7 +285,8 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
     the periodic row exerts no net torque / force on the fluid. With one sphere per periodic cell the
     row of spinning spheres drags the fluid between the two walls like a belt (the walls must
     balance the torque density T / (box_x box_y)), which moves the sphere by more than the slip
-    being measured. c0 = c_ratio omega a."""
+    being measured. wall_friction: zeta of the contact friction (``contact`` docstring, 3.), load factor 1
+    at the held height. c0 = c_ratio omega a."""
     from jaxsph.scenes.fluid_cases import _choice
 
     _, dt_ = _common(kernel, dtype, 3)
@@ -321,6 +330,7 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
     params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, 0.0], dtype=dt_)
     static = Static(dim=3, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
                     periodic=(True, True, False), kernel=kernel, dx=dx, cutoff=cutoff, name="wall_rolling")
-    wall = contact.make_wall(pad, 0.0, h_res=h_res_m, lubrication=model, radius=a, dtype=dt_)
+    wall = contact.make_wall(pad, 0.0, h_res=h_res_m, lubrication=model, radius=a, dtype=dt_,
+                             friction=wall_friction, friction_height=a * (1.0 + gap))
     ext = rigid.make_external(3, b0=0.0, freq=0.0, axis="z", steric=False, dtype=dt_)._replace(wall=wall)
     return rigid.ColloidScene(rigid.CoupledState(make_state(P), col), params, static, bodies, ext)
