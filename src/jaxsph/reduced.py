@@ -629,7 +629,7 @@ def _implicit_solve(k, params, dt, rhs, drag=None, extra=None):
         a = a + extra / drag
     bb = rhs / (drag * params.radius)
     b = jnp.concatenate([bb[:, 0], bb[:, 1]])
-    if _lapack_may_deadlock():
+    if _lapack_may_deadlock() == "cg":
         det = d_xx * d_yy - d_xy * d_xy  # Jacobi start: the 2 x 2 diagonal block of each particle
         x0 = jnp.concatenate([(d_yy * bb[:, 0] - d_xy * bb[:, 1]) / det, (d_xx * bb[:, 1] - d_xy * bb[:, 0]) / det])
         x, _ = jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=x0, tol=1e-6, maxiter=500)
@@ -639,17 +639,34 @@ def _implicit_solve(k, params, dt, rhs, drag=None, extra=None):
 
 
 def _lapack_may_deadlock():
-    """True on the CPU backend with several devices (--xla_force_host_platform_device_count).
+    """What replaces jaxlib's batched LAPACK Cholesky: None (nothing), "sequential" or "cg".
 
-    Measured: with two host devices running LAPACK (the Cholesky) at the same time the
-    process hung intermittently (all threads asleep; a 64-roller sharded sweep every time,
-    a 50-step scan of 128 x 128 solves after 3 repetitions). There the implicit step falls
-    back to the matrix-free CG (tolerance 1e-6 relative, Jacobi start; same result to
-    ~1e-6), which uses no LAPACK. Decided at trace time. Likely mechanism (seen with gdb in the
-    one-device case, where two factorisations ran at once; see roller_step): jaxlib's batched
-    LAPACK kernels block their pool thread while waiting for sub-tasks queued on the same pool.
+    Decided at trace time. Default: "sequential" on the CPU backend with several devices
+    (--xla_force_host_platform_device_count), None otherwise. There the batched kernels hang:
+    jaxlib's batched LAPACK kernels split the batch over XLA's intra-op pool and block their
+    pool thread (BlockingCounter::Wait) until the pieces are done (gdb, in the one-device case
+    where two factorisations ran at once, see roller_step); with two host devices the sharded
+    sweep hung every time (benchmarks/sweep_devices.py: N = 32, 4 x 2 grid, 2 / 2 runs killed
+    at 60 s) and a 50-step scan of 128 x 128 solves after 3 repetitions. "sequential": the
+    factor and solve stay unbatched under vmap (jaxsph.seq_linalg: one LAPACK call per member
+    in a lax.map, each device mapping over its own shard of the batch), so no kernel waits on
+    the pool: the same sweep finished 10 / 10 (~3.4 s each), the sharded alignment-friction
+    run 5 / 5, and the 4 x 4, N = 64 sweep on 2 devices matched 1 device to 1.5e-8 in |phi_R|.
+    That sweep (400 steps) took 0.65 s on 2 devices against 1.37 s batched on 1 device and
+    8.4 s with the CG on 2 devices at load ~1; with 1-2 other jobs on the 2 cores, 1.24 s,
+    1.35-1.60 s and 2.9-3.0 s. On one device the unbatched form was 3 % slower (quiet) to
+    16 % faster (loaded) than the batched one, so the batched kernel stays the default there.
+    "cg": the earlier fallback, a matrix-free CG without LAPACK (``_implicit_solve``:
+    tolerance 1e-6, Jacobi start; ``_spd_solver``: 1e-8). The environment variable
+    JAXSPH_SPD_SOLVE = auto | batched | sequential | cg picks one on any backend and device
+    count (unset: auto, the default above).
     """
-    return jax.default_backend() == "cpu" and jax.device_count() > 1
+    mode = os.environ.get("JAXSPH_SPD_SOLVE", "auto").strip().lower() or "auto"
+    if mode == "auto":
+        return "sequential" if jax.default_backend() == "cpu" and jax.device_count() > 1 else None
+    if mode not in ("batched", "sequential", "cg"):
+        raise ValueError(f"JAXSPH_SPD_SOLVE={mode!r}: expected auto, batched, sequential or cg")
+    return None if mode == "batched" else mode
 
 
 IMPLICIT_FACTOR = "reduced_implicit_factor"  # checkpoint_name of the implicit step's Cholesky factor
@@ -659,7 +676,7 @@ def _spd_solve(a, b):
     """x = a^-1 b for a symmetric positive definite ``a`` (Cholesky), implicitly differentiated.
 
     ``_spd_solver`` with the factor named IMPLICIT_FACTOR (kept by simulate's per-step remat
-    policy). Callers handle the several-CPU-device case themselves (``_implicit_solve``).
+    policy). ``_implicit_solve`` handles the CG case (JAXSPH_SPD_SOLVE=cg) itself.
     """
     return _spd_solver(a, name=IMPLICIT_FACTOR)(b)
 
@@ -831,15 +848,25 @@ def _spd_solver(a, name=None):
     derivatives (d x = a^-1 (d b - d a x), reverse mode by one more solve with the same
     factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
     made the gradient of a 64 x 64 solve ~700x its forward cost on CPU. ``name``: a
-    checkpoint_name for the factor. With several CPU devices (``_lapack_may_deadlock``) a
-    matrix-free CG (tolerance 1e-8) replaces the Cholesky.
+    checkpoint_name for the factor. With several CPU devices (``_lapack_may_deadlock``) the
+    factor and solve are the unbatched ones of jaxsph.seq_linalg (same LAPACK routines, one
+    call per vmapped member; the implicit derivative is unchanged), or a matrix-free CG
+    (tolerance 1e-8) when JAXSPH_SPD_SOLVE=cg.
     """
-    if _lapack_may_deadlock():
+    mode = _lapack_may_deadlock()
+    if mode == "cg":
         return lambda b: jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=b, tol=1e-8, maxiter=500)[0]
-    c, lower = jax.scipy.linalg.cho_factor(jax.lax.stop_gradient(a), lower=True)
-    factor = (c if name is None else checkpoint_name(c, name), lower)
+    if mode == "sequential":
+        from jaxsph import seq_linalg
+
+        factor_of, solve_with = seq_linalg.cho_factor, seq_linalg.cho_solve
+    else:
+        factor_of = lambda m: jax.scipy.linalg.cho_factor(m, lower=True)[0]
+        solve_with = lambda c, x: jax.scipy.linalg.cho_solve((c, True), x)
+    c = factor_of(jax.lax.stop_gradient(a))
+    c = c if name is None else checkpoint_name(c, name)
     return lambda b: jax.lax.custom_linear_solve(lambda x: a @ x, b, symmetric=True,
-                                                 solve=lambda _, x: jax.scipy.linalg.cho_solve(factor, x))
+                                                 solve=lambda _, x: solve_with(c, x))
 
 
 def roller_contact_friction(r, omega, params, wall_coupling=True):
