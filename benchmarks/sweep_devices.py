@@ -4,7 +4,7 @@
         [--hang-runs 5] [--hang-timeout 150] [--batched-hang-runs 2] [--json PATH]
 
 Every case runs in its own child process, the solver picked with JAXSPH_SPD_SOLVE
-(reduced._lapack_may_deadlock) and the device count with
+(reduced._spd_solve_mode) and the device count with
 XLA_FLAGS=--xla_force_host_platform_device_count, both set before jax starts.
 
 * ``hang``: ``--hang-runs`` runs of a small sharded sweep (2 host devices, N = 32, 4 x 2 grid,
@@ -64,7 +64,7 @@ def _child_friction(a):
         t0 = time.perf_counter()
         r = jax.block_until_ready(run(batch))
         times.append(time.perf_counter() - t0)
-    out = dict(devices=len(jax.local_devices()), mode=R._lapack_may_deadlock() or "batched", run_s=times,
+    out = dict(devices=len(jax.local_devices()), mode=R._spd_solve_mode() or "batched", run_s=times,
                finite=bool(np.isfinite(np.asarray(r)).all()))
     print("RESULT " + json.dumps(out), flush=True)
 
@@ -93,7 +93,7 @@ def _child(a):
         res = run()
         times.append(time.perf_counter() - t0)
     g = nf * nh
-    out = dict(devices=len(jax.local_devices()), mode=R._lapack_may_deadlock() or "batched", n=a.n, steps=a.steps,
+    out = dict(devices=len(jax.local_devices()), mode=R._spd_solve_mode() or "batched", n=a.n, steps=a.steps,
                n_sub=st.n_sub, grid=[nf, nh], first_call_s=t_first, run_s=times, run_s_min=min(times),
                run_s_median=statistics.median(times), s_per_point_median=statistics.median(times) / g,
                phi_R=np.asarray(res["phi_R"]).tolist(), speed=np.asarray(res["speed"]).tolist(),

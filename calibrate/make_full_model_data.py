@@ -105,7 +105,7 @@ def main(argv=None):
 
     from jaxsph import contact
     from jaxsph.scenes import roller_cases
-    from jaxsph.validation_rollers import roller_dt, run_roller
+    from jaxsph.validation_rollers import roller_dt, run_roller, unwrap_track
 
     kw = dict(n_radius=args.n_radius, lam=args.lam, omega_tau=args.omega_tau)
     sc = roller_cases.single_roller(**kw)
@@ -119,6 +119,7 @@ def main(argv=None):
           f"{period / dt:.1f} steps/period, {n} steps", flush=True)
     t_start = time.perf_counter()
     _, (t, R, om, _) = run_roller(sc, n, dt)
+    R = unwrap_track(R, sc.static.box)  # continuous across the periodic cell
     wall = time.perf_counter() - t_start
     print(f"ran {n} steps in {wall:.1f} s ({wall / n * 1e3:.1f} ms/step)", flush=True)
     if args.max_steps:

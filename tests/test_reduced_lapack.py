@@ -1,7 +1,7 @@
 """The unbatched ("sequential") Cholesky of reduced._spd_solver (jaxsph.seq_linalg).
 
 With several CPU host devices jaxlib's batched LAPACK kernels hung the sharded sweeps (see
-reduced._lapack_may_deadlock); there the Cholesky factor and solve now stay unbatched under
+reduced._spd_solve_mode); there the Cholesky factor and solve now stay unbatched under
 vmap. Checked here: values and (float64) gradients against LU solves, nested vmap and
 broadcast operands, and in subprocesses with two host devices that a sharded sweep runs, uses
 no batched LAPACK call, maps each device over its own shard only, and matches the one-device
@@ -21,6 +21,7 @@ import pytest
 
 from jaxsph import reduced as R
 from jaxsph import seq_linalg
+from jaxsph.errors import ConfigError
 
 
 def _spd(key, batch, n, dtype=jnp.float32):
@@ -49,7 +50,7 @@ def test_sequential_solve_values_nested_and_broadcast():
 def test_sequential_spd_solver_gradients_float64(x64, monkeypatch):
     """vmap of grad through _spd_solver on the sequential path = grad through an LU solve."""
     monkeypatch.setenv("JAXSPH_SPD_SOLVE", "sequential")
-    assert R._lapack_may_deadlock() == "sequential"
+    assert R._spd_solve_mode() == "sequential"
     a = _spd(jax.random.PRNGKey(2), (3,), 16, jnp.float64)
     b = jax.random.normal(jax.random.PRNGKey(3), (3, 16), jnp.float64)
 
@@ -61,8 +62,8 @@ def test_sequential_spd_solver_gradients_float64(x64, monkeypatch):
     for g, r in zip(ours, ref):
         np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
     monkeypatch.setenv("JAXSPH_SPD_SOLVE", "lu")
-    with pytest.raises(ValueError, match="JAXSPH_SPD_SOLVE"):
-        R._lapack_may_deadlock()
+    with pytest.raises(ConfigError, match="JAXSPH_SPD_SOLVE"):
+        R._spd_solve_mode()
 
 
 _SHARDED = """
@@ -72,7 +73,7 @@ cfg = S.SweepConfig(n=32, steps_per_period=40, n_sub=10, n_periods=3, window_per
                     f=(10.0, 25.0, 40.0, 60.0), H0=(25.0, 50.0))
 s0, base, st = S.build_model(cfg)
 m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=1)
-out = dict(devices=jax.device_count(), mode=R._lapack_may_deadlock(),
+out = dict(devices=jax.device_count(), mode=R._spd_solve_mode(),
            **{k: np.asarray(v).tolist() for k, v in m.items()})
 if jax.device_count() > 1:
     # each device factors its own 4 matrices one by one: no batched LAPACK call, a loop of 4

@@ -396,3 +396,70 @@ def test_contact_friction_enters_the_time_step_and_bad_values_are_refused():
     with pytest.raises(ConfigError, match="friction_height") as e:
         contact.make_wall(0.0, 1.0, friction=0.5)
     assert "\n" not in str(e.value)
+
+
+def test_roller_track_is_unwrapped_across_the_periodic_cell():
+    """A roller moving at constant velocity through a 6 x 5 periodic cell: the wrapped record
+    (positions modulo the box) is made continuous again, so the chord, speed and straightness of
+    analyse_roller see the real path (a wrapped track had a ~2x lateral deviation)."""
+    from jaxsph.validation_rollers import analyse_roller, unwrap_track
+
+    box = (6.0, 5.0, 12.0)
+    t = np.linspace(0.0, 4.0, 401)
+    true = np.column_stack([1.0 + 2.2 * t, 4.0 - 1.3 * t, np.full_like(t, 1.1)])
+    wrapped = true.copy()
+    wrapped[:, :2] %= np.asarray(box[:2])
+    assert np.abs(np.diff(wrapped[:, 0])).max() > 3.0  # it did cross the cell
+    np.testing.assert_allclose(unwrap_track(wrapped, box), true, atol=1e-12)
+    om = np.tile([1.3, 2.2, 0.0], (len(t), 1))  # a Omega x z = (2.2, -1.3): rolling along the path
+    kw = dict(period=1.0, radius=1.0, z_wall=0.0, s_rest=1.1, heading_deg=0.0)
+    res = analyse_roller(t, wrapped, om, true[0], box=box, **kw)
+    assert res["lateral_deviation"] < 1e-9 and res["direction_cos_vs_no_slip_rolling"] > 0.999999
+    np.testing.assert_allclose(res["speed"], math.hypot(2.2, 1.3), rtol=1e-9)
+    assert analyse_roller(t, wrapped, om, true[0], **kw)["lateral_deviation"] > 0.1  # without the box: wrong
+
+
+@pytest.mark.parametrize("drive", ["spin_held", "translate"])
+def test_wall_rolling_reference_adds_the_contact_friction_that_friction_forces_exerts(drive, x64):
+    """The reference's friction terms (+zeta on f_tt and f_tr per 6 pi mu a, +3/4 zeta on f_rr per
+    8 pi mu a^3) are the resistances that friction_forces exerts on a held sphere (load factor 1):
+    spun at Omega y (force along +x, torque against the spin) or translated at U x (force against
+    U, torque along +y)."""
+    from jaxsph.validation_rollers import wall_rolling_reference
+
+    zeta, mu, a, gap = 0.83, 1.3, 1.0, 0.1
+    wall = contact.make_wall(0.0, 0.0, h_res=1.0, lubrication="film", friction=zeta, friction_height=a * (1 + gap),
+                             dtype="float64")
+    R = jnp.asarray([[0.0, 0.0, a * (1 + gap)]], jnp.float64)
+    ref1, ref0 = (np.asarray(wall_rolling_reference(gap, drive, z)) for z in (zeta, 0.0))
+    if drive == "spin_held":
+        F, T = contact.friction_forces(R, jnp.zeros((1, 3)), jnp.asarray([[0.0, 1.0, 0.0]]), a, wall, mu)
+        got = [float(F[0, 0]) / (6 * math.pi * mu * a**2), -float(T[0, 1]) / (8 * math.pi * mu * a**3)]
+    else:
+        F, T = contact.friction_forces(R, jnp.asarray([[1.0, 0.0, 0.0]]), jnp.zeros((1, 3)), a, wall, mu)
+        got = [-float(F[0, 0]) / (6 * math.pi * mu * a), float(T[0, 1]) / (6 * math.pi * mu * a**2)]
+    np.testing.assert_allclose(got, ref1 - ref0, rtol=1e-12)
+
+
+def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
+    """pair=True doubles the cell along y and adds roller 1 at (x, y + box_y) with the moment
+    turned 180 deg about z: centres, moments, member counts and the fluid lattice map onto each
+    other under that rotation about the cell centre (so the pair pushes no net momentum)."""
+    one = roller_cases.single_roller(n_radius=2)
+    two = roller_cases.single_roller(n_radius=2, pair=True)
+    assert two.static.box[1] == 2 * one.static.box[1] and two.static.box[0] == one.static.box[0]
+    R = np.asarray(two.state.colloids.R, np.float64)
+    Lx, Ly = two.static.box[:2]
+    np.testing.assert_allclose(R[1, :2], [Lx - R[0, 0], Ly - R[0, 1]], atol=1e-5)
+    np.testing.assert_allclose(R[1, 1] - R[0, 1], one.static.box[1], atol=1e-5)
+    m = np.asarray(two.bodies.moment_body, np.float64)
+    np.testing.assert_allclose(m[1], m[0] * [-1.0, -1.0, 1.0], rtol=1e-6)
+    np.testing.assert_allclose(m[0], np.asarray(one.bodies.moment_body, np.float64)[0], rtol=1e-6)
+    assert two.static.n_colloid == 2 * one.static.n_colloid and two.static.n_fluid == 2 * one.static.n_fluid
+    from jaxsph import state as S
+
+    P = two.state.sim.particles
+    r = np.asarray(P.r, np.float64)[np.asarray(P.kind) == S.FLUID]
+    turned = np.column_stack([(Lx - r[:, 0]) % Lx, (Ly - r[:, 1]) % Ly, r[:, 2]])
+    key = lambda x: np.round(x, 4)[np.lexsort(np.round(x, 4).T)]
+    np.testing.assert_allclose(key(turned), key(r), atol=2e-4)

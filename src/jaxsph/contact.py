@@ -105,7 +105,13 @@ The choice made here (two parts)
    (per 6 pi mu a, with the gap resistances f of the film / Stokes model), so zeta sets the slip:
    at the rest gap delta = 0.0965 a (exact f_tt = 2.281, f_tr = 0.1216) zeta = 0.70 gives 0.275,
    the middle of the paper's 0.25-0.3, and zeta -> infinity gives rolling without slip. zeta is
-   a stated input (a calibration), not a prediction; ``friction_for_slip`` inverts the relation.
+   a stated input (a calibration), not a prediction; ``friction_for_slip`` inverts the relation
+   with the exact resistances, which is only a first guess for the SPH: measured
+   (``validation_rollers.wall_rolling``, delta = 0.1 a, a = 3 dx) zeta = 0.70 gives U / (Omega a)
+   = 0.212 against 0.276 (-23 %), because the SPH's own resistances in that periodic box are
+   ~30 % above the exact ones (translation f_tt = 2.93 against 2.26); the ratio f_tr / f_tt,
+   which is all that matters without friction, is right to 2 %. Where the load factor has no
+   load to follow (``wall_rolling``, height held, no contact push) the friction acts at factor 1.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)
@@ -177,11 +183,17 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
     (module docstring, 3.)."""
     from jaxsph.errors import ConfigError
 
-    if not (isinstance(friction, (int, float)) and math.isfinite(friction) and friction >= 0):
+    def _number(x):
+        try:
+            return None if isinstance(x, bool) else float(x)
+        except (TypeError, ValueError):
+            return None
+
+    zeta, s_f = _number(friction), _number(friction_height)
+    if zeta is None or not (math.isfinite(zeta) and zeta >= 0):
         raise ConfigError(f"contact wall friction = {friction!r}: the friction coefficient zeta must be a finite "
                           "number >= 0 (0 = no contact friction)")
-    if friction > 0 and not (isinstance(friction_height, (int, float)) and math.isfinite(friction_height)
-                             and friction_height > 0):
+    if zeta > 0 and (s_f is None or not (math.isfinite(s_f) and s_f > 0)):
         raise ConfigError(f"contact wall friction_height = {friction_height!r}: with friction > 0 the reference "
                           "height s_f must be a finite length > 0 (the contact rest height of the colloid centre)")
 
@@ -201,7 +213,7 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
                           f"{STOKES_GAP_MAX} a = {STOKES_GAP_MAX * radius:g} (its tabulated range)")
     dtype = dtype or jnp.zeros(()).dtype
     f = lambda x: jnp.asarray(x, dtype)
-    fr = (f(friction), f(friction_height)) if friction > 0 else (None, None)
+    fr = (f(zeta), f(s_f)) if zeta > 0 else (None, None)  # off: no leaves, the graph of a wall without it
     return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), *fr)
 
 
@@ -338,7 +350,8 @@ def friction_coefficients(s, radius, wall: Wall, mu, power: int = POWER):
 def friction_for_slip(slip, gap):
     """The zeta at which a quasi-steady force-free sphere at delta / a = gap, spun at Omega, rolls
     at U / (Omega a) = slip with the exact Stokes gap resistances: (f_tr + zeta) / (f_tt + zeta)
-    = slip (module docstring, 3.). slip must lie between f_tr / f_tt and 1."""
+    = slip (module docstring, 3.). slip must lie between f_tr / f_tt and 1. A first guess for the
+    SPH model, whose own resistances are higher (module docstring, 3.: 0.70 gives 0.212, not 0.276)."""
     from jaxsph.errors import ConfigError
 
     tt, tr, _, _ = stokes_wall_resistance(gap)

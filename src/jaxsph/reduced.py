@@ -184,9 +184,10 @@ The scheme per step of length dt (field at sub-step mid-points):
   neighbour (overlaps down to 0.35 a, |Omega| ~ 1e6 1/s and NaN in a 64-roller sweep), and a
   Jacobi K would also slow a pushing pair by alpha_t/(alpha_t + dt K) (8x in the test).
   It is solved directly (dense Cholesky, fixed cost per step; a matrix-free CG needed
-  9-223 iterations, which under vmap runs every member to the slowest one; the CG is kept
-  as the fallback on a CPU backend with several devices, where concurrent LAPACK calls
-  hung, see ``_lapack_may_deadlock``). Spinners use the same
+  9-223 iterations, which under vmap runs every member to the slowest one). On a CPU
+  backend with several devices the batched LAPACK calls hung; there the factorisation runs
+  unbatched, one LAPACK call per member on each device's shard (``seq_linalg``, chosen by
+  ``_spd_solve_mode``; the CG stays available through ``JAXSPH_SPD_SOLVE=cg``). Spinners use the same
   Laplacian, in a linearly implicit trapezoidal step for their velocity,
   (M/dt + alpha_t/2 + dt/4 (L + 2 kappa)) dv = F + alpha_t (V - v_old) - dt/2 (L + 2 kappa) v_old
   (``spinner_step``: their contacts are underdamped, and the implicit Euler step used before
@@ -629,7 +630,7 @@ def _implicit_solve(k, params, dt, rhs, drag=None, extra=None):
         a = a + extra / drag
     bb = rhs / (drag * params.radius)
     b = jnp.concatenate([bb[:, 0], bb[:, 1]])
-    if _lapack_may_deadlock() == "cg":
+    if _spd_solve_mode() == "cg":
         det = d_xx * d_yy - d_xy * d_xy  # Jacobi start: the 2 x 2 diagonal block of each particle
         x0 = jnp.concatenate([(d_yy * bb[:, 0] - d_xy * bb[:, 1]) / det, (d_xx * bb[:, 1] - d_xy * bb[:, 0]) / det])
         x, _ = jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=x0, tol=1e-6, maxiter=500)
@@ -638,7 +639,7 @@ def _implicit_solve(k, params, dt, rhs, drag=None, extra=None):
     return jnp.stack([x[:n], x[n:]], axis=-1) * params.radius
 
 
-def _lapack_may_deadlock():
+def _spd_solve_mode():
     """What replaces jaxlib's batched LAPACK Cholesky: None (nothing), "sequential" or "cg".
 
     Decided at trace time. Default: "sequential" on the CPU backend with several devices
@@ -659,13 +660,14 @@ def _lapack_may_deadlock():
     "cg": the earlier fallback, a matrix-free CG without LAPACK (``_implicit_solve``:
     tolerance 1e-6, Jacobi start; ``_spd_solver``: 1e-8). The environment variable
     JAXSPH_SPD_SOLVE = auto | batched | sequential | cg picks one on any backend and device
-    count (unset: auto, the default above).
+    count (unset: auto, the default above). It is read when a function is traced: set it before
+    the first run (a function jitted already keeps the solve it was traced with).
     """
     mode = os.environ.get("JAXSPH_SPD_SOLVE", "auto").strip().lower() or "auto"
     if mode == "auto":
         return "sequential" if jax.default_backend() == "cpu" and jax.device_count() > 1 else None
     if mode not in ("batched", "sequential", "cg"):
-        raise ValueError(f"JAXSPH_SPD_SOLVE={mode!r}: expected auto, batched, sequential or cg")
+        raise ConfigError(f"JAXSPH_SPD_SOLVE={mode!r}: allowed values are auto, batched, sequential, cg")
     return None if mode == "batched" else mode
 
 
@@ -848,12 +850,12 @@ def _spd_solver(a, name=None):
     derivatives (d x = a^-1 (d b - d a x), reverse mode by one more solve with the same
     factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
     made the gradient of a 64 x 64 solve ~700x its forward cost on CPU. ``name``: a
-    checkpoint_name for the factor. With several CPU devices (``_lapack_may_deadlock``) the
+    checkpoint_name for the factor. With several CPU devices (``_spd_solve_mode``) the
     factor and solve are the unbatched ones of jaxsph.seq_linalg (same LAPACK routines, one
     call per vmapped member; the implicit derivative is unchanged), or a matrix-free CG
     (tolerance 1e-8) when JAXSPH_SPD_SOLVE=cg.
     """
-    mode = _lapack_may_deadlock()
+    mode = _spd_solve_mode()
     if mode == "cg":
         return lambda b: jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=b, tol=1e-8, maxiter=500)[0]
     if mode == "sequential":

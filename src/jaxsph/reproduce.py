@@ -37,9 +37,12 @@ gas (only that it turns into flocking as f increases), we use 20 Hz / 50 Oe
 ``reduced.spinners_scene``), chosen by a scan so that the reduced model shows both phases (a
 calibration, not a prediction); fig3 keeps Table I. The full model (fig4, fig8b, fig9a) is the lone roller of
 ``scenes.roller_cases.single_roller`` run with ``validation_rollers``' step and analysis: a
-nondimensional drive (Lambda = m B0/(I w^2) = 2, w tau = 3, the scene default) chosen so that a lone roller
+nondimensional drive (Lambda = m B0/(I w^2) = 2) chosen so that a lone roller
 rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where the moment
-only rocks); its slip is one point, not a curve over 20-60 Hz. A figure that needs what
+only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
+(``contact`` docstring, 3.) whose zeta sets the slip, a mirror pair (no belt flow in the
+periodic cell) and w tau = 4; fig8b repeats it at w tau = 4, 5, 6 (``FIG8_OMEGA_TAUS``) for the
+slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
 as not available, and partial figures say "not available yet" in the table row.
@@ -51,7 +54,7 @@ as not available, and partial figures say "not available yet" in the table row.
 Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 100 periods at 320
 steps per period,
 ~1-2 min on 2 cores for the reduced figures; the full-model roller at 2 spacings per radius
-over 2 periods, minutes) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
+over 3 periods, ~1-2 min a run, four runs for fig8) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
 2000 periods, the paper's counts; the full-model roller at 3 spacings per radius over 6
 periods; many hours on 2 cores: the reduced pair sums are O(N^2) per rotational sub-step). Each roller phase
 is simulated once per invocation and shared by the figures that use it.
@@ -76,6 +79,18 @@ SPINNER_PHASES = {"spinners": (50.0, 25.0), "wires": (150.0, 25.0)}
 # reduced model shows spinners at 50 Hz and wires at 150 Hz; not Table I (its moment is 5x below
 # Table I's low end). fig3 keeps the Table I defaults.
 FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initial_moments", "aligned"))
+# the full-model lone roller of fig4, fig8b and fig9a: a stated contact friction with the substrate
+# (contact docstring, 3.), whose zeta sets the slip (a calibration, not a prediction: a smooth sphere
+# gives 0.05-0.09), run as a pair turned 180 deg about z so that the periodic cell has no belt flow,
+# at w tau = 4 (the friction's extra rotational drag makes the default w tau = 3 lose the field:
+# 0.67 turns per period); fig8b repeats it at each FIG8_OMEGA_TAUS for alpha_s against frequency.
+# zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
+# solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
+# (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
+# 0.078 f_tt (the smooth lone roller's slip); the exact-resistance guess
+# (contact.friction_for_slip) would be 0.70.
+FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("pair", True), ("omega_tau", 4.0))
+FIG8_OMEGA_TAUS = (4.0, 5.0, 6.0)
 MODEL_REDUCED = "reduced (drag-equivalent, jaxsph.reduced)"
 
 
@@ -89,7 +104,7 @@ class Scale:
     spinner_frames_per_period: int = 8  # frames per period (period means of the spin)
     spinner_steps_per_period: int = 320  # spinners: resolves their (underdamped) contacts, see reduced.spinners_scene
     roller_n_radius: int = 2  # full-model single roller: SPH spacings per colloid radius
-    roller_periods: float = 2.0  # field periods of the full-model single roller
+    roller_periods: float = 3.0  # field periods of the full-model single roller (the first 1 skipped)
 
 
 SCALES = {
@@ -169,12 +184,15 @@ class Runs:
             self._cache[key] = self._run("spinners", phase, dict(setting))
         return self._cache[key]
 
-    def single_roller(self) -> dict:
-        if "single_roller" not in self._cache:
-            self._cache["single_roller"] = self._run_single_roller()
-        return self._cache["single_roller"]
+    def single_roller(self, setting=()) -> dict:
+        """setting: (name, value) pairs of ``scenes.roller_cases.single_roller`` keywords replacing
+        its defaults (e.g. ``FULL_ROLLER_SETTING``, with another ``omega_tau`` for fig8b)."""
+        key = ("single_roller", tuple(sorted(dict(setting).items())))
+        if key not in self._cache:
+            self._cache[key] = self._run_single_roller(dict(setting))
+        return self._cache[key]
 
-    def _run_single_roller(self):
+    def _run_single_roller(self, setting):
         """Full model: one roller on the bottom wall (validation_rollers' scene, step and analysis)."""
         import inspect
 
@@ -182,7 +200,7 @@ class Runs:
         from jaxsph import validation_rollers as VR
         from jaxsph.scenes import roller_cases
 
-        kw = dict(n_radius=self.scale.roller_n_radius)
+        kw = {"n_radius": self.scale.roller_n_radius, **setting}
         a = {k: p.default for k, p in inspect.signature(roller_cases.single_roller).parameters.items()}
         a.update(kw)
         scene = roller_cases.single_roller(**kw)
@@ -205,7 +223,9 @@ class Runs:
                     res=res, dt=dt, n_steps=n_steps, wall=wall, n_particles=int(scene.static.n),
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
-                    R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), unstable_at=None)
+                    R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
+                    pair=bool(a["pair"]),
+                    fluid_mean_v=np.asarray(parts.v, np.float64)[fluid].mean(0), unstable_at=None)
 
     def _roller_model(self, f, h0):
         """(state0, params, static) of a roller phase from the --params sweep config."""
@@ -473,21 +493,38 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
             Row("radius of the peak", "~0.7 mm", f"{1e3 * rp:.3f} mm", MODEL_REDUCED),
             Row("phi_R of this run (is it a vortex?)", "~1", f"{mean_phi:+.3f}", MODEL_REDUCED),
             ]
-    sr = runs.single_roller()
-    res = sr["res"]
-    rows.append(Row("slipping factor V/(omega a), omega = 2 pi f, lone roller (Fig. 8b; the paper: 20-60 Hz)",
-                    "0.25-0.3", f"{res['speed_over_w_a']:.3f} at one drive point (V/(|Omega| a) = "
-                    f"{res['slip_factor']:.3f}, {res['turns_per_period']:.2f} turns/period)", MODEL_FULL,
-                    _verdict(sr, 0.2 <= res["speed_over_w_a"] <= 0.35, "criterion: 0.2-0.35")))
-    rows.append(Row("alpha_s against frequency", "0.25-0.3 over 20-60 Hz", "not available yet: needs full-model "
-                    "rollers at the paper's frequencies (the scene's drive is nondimensional)", "-", "not run"))
-    img = _plot_fig8(R, V, out_dir)
-    return FigureResult("fig8", "Vortex azimuthal velocity profile", rows, [img], notes=[
+    base = dict(FULL_ROLLER_SETTING)
+    curve = []
+    for wt in FIG8_OMEGA_TAUS:
+        sr = runs.single_roller(tuple({**base, "omega_tau": wt}.items()))
+        res = sr["res"]
+        rolls = (0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
+                 and res["direction_cos_vs_no_slip_rolling"] >= 0.9)
+        curve.append(dict(omega_tau=wt, speed_over_w_a=res["speed_over_w_a"], slip_factor=res["slip_factor"],
+                          turns_per_period=res["turns_per_period"], rolls=rolls, run=sr))
+        rows.append(Row(f"slipping factor V/(omega a), lone roller, w tau = {wt:g} (Fig. 8b)", "0.25-0.3 (20-60 Hz)",
+                        f"{res['speed_over_w_a']:.3f} (V/(|Omega| a) = {res['slip_factor']:.3f}, "
+                        f"{res['turns_per_period']:.2f} turns/period)", MODEL_FULL + ", contact friction",
+                        _verdict(sr, rolls and 0.2 <= res["speed_over_w_a"] <= 0.35,
+                                 "criterion: 0.2-0.35, rolling (0.9-1.1 turns per period, >= 1 radius along "
+                                 "a Omega x z); zeta was set for 0.275 beforehand (FULL_ROLLER_SETTING)")))
+    smooth = runs.single_roller()
+    rows.append(Row("same, smooth sphere (no contact friction, one roller, the scene default)", "0.25-0.3",
+                    f"{smooth['res']['speed_over_w_a']:.3f} at w tau = {smooth['drive']['omega_tau']:g}",
+                    MODEL_FULL, "reported"))
+    img = _plot_fig8(R, V, out_dir, curve)
+    return FigureResult("fig8", "Vortex azimuthal velocity profile; slipping factor", rows, [img], notes=[
         _describe(run), "Profile: colloid azimuthal velocities about each frame's centre of mass, pooled over "
         "the second half, 0.1 mm bins; the paper's profile is of the fluid (PIV / SPH).",
-        _describe_roller(sr) + " (slipping factor)"],
+        _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING; the other w tau the same)",
+        "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 4-6 are 300-450 Hz for the "
+        "paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this lone roller over. "
+        "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its "
+        "dependence on the drive. " + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
-                     slip_speed_over_w_a=res["speed_over_w_a"], slip_factor=res["slip_factor"]))
+                     slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
+                     setting=dict(FULL_ROLLER_SETTING), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
+                     smooth_slip_factor=smooth["res"]["slip_factor"]))
 
 
 def fig10(runs: Runs, out_dir) -> FigureResult:
@@ -555,12 +592,16 @@ def _describe_roller(run) -> str:
     return (f"full model, single roller: nondimensional (a = rho0 = nu = 1), {run['n_radius']} SPH spacings per "
             f"radius, {run['n_particles']} particles, drive Lambda = m B0/(I w^2) = {d['lam']:g}, w tau = "
             f"{d['omega_tau']:g} (f = {d['freq']:.3f}, chosen so that a lone roller rolls; the paper's 60 um "
-            f"roller in water at 40 Hz has Lambda = 136, w tau = 0.54), {run['n_steps']} steps of dt = "
-            f"{run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); wall {run['wall']:.1f} s")
+            f"roller in water at 40 Hz has Lambda = 136, w tau = 0.54), "
+            + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting), " if run["wall_friction"] else
+               "no contact friction, ")
+            + ("a mirror pair (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
+            + f"{run['n_steps']} steps of dt = {run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); "
+            f"wall {run['wall']:.1f} s")
 
 
 def fig4(runs: Runs, out_dir) -> FigureResult:
-    run = runs.single_roller()
+    run = runs.single_roller(FULL_ROLLER_SETTING)
     res = run["res"]
     rolls = 0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
     rows = [Row("path: max lateral deviation from the start-end chord / chord", "close to a straight line",
@@ -579,7 +620,7 @@ def fig4(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig9(runs: Runs, out_dir) -> FigureResult:
-    run = runs.single_roller()
+    run = runs.single_roller(FULL_ROLLER_SETTING)
     res = run["res"]
     rest = res["height_rest_over_a"]
     lift_max = res["height_max_over_a"] - rest
@@ -728,14 +769,23 @@ def _plot_fig7(series, corr, out_dir):
     return _save(fig, out_dir, "fig7_correlation_phiR.png")
 
 
-def _plot_fig8(R, V, out_dir):
+def _plot_fig8(R, V, out_dir, curve=()):
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5, 3.8))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8))
     ax.plot(R * 1e3, V * 1e3, "o-", label="ours (reduced model, colloids)")
     ax.plot([0.7], [5.0], "s", color="k", label="paper: peak ~5 mm/s at ~0.7 mm")
     ax.set_xlabel("distance from centre [mm]")
     ax.set_ylabel("azimuthal velocity [mm/s]")
     ax.legend(fontsize=8)
+    if curve:
+        wt = [c["omega_tau"] for c in curve]
+        bx.plot(wt, [c["speed_over_w_a"] for c in curve], "o-", label="ours: V/(w a), full model, contact friction")
+        bx.plot(wt, [c["slip_factor"] for c in curve], "^:", label="ours: V/(|Omega| a)")
+    bx.axhspan(0.25, 0.3, color="0.85", label="paper: 0.25-0.3 (20-60 Hz)")
+    bx.set_xlabel("w tau (nondimensional drive frequency)")
+    bx.set_ylabel("slipping factor alpha_s")
+    bx.set_ylim(0.0, 0.5)
+    bx.legend(fontsize=8)
     return _save(fig, out_dir, "fig8_vortex_profile.png")
 
 

@@ -5,7 +5,7 @@ Why: on the CPU backend jaxlib's batched LAPACK kernels (``lapack_spotrf_ffi``,
 and block their own pool thread until the pieces are done. Two such calls at once on a small
 pool can wait on each other for ever; with several host devices
 (``--xla_force_host_platform_device_count``) the sharded sweeps hung this way (see
-``reduced._lapack_may_deadlock``). Here the batched form of each function is a ``lax.map``
+``reduced._spd_solve_mode``). Here the batched form of each function is a ``lax.map``
 over the batch: every LAPACK call has no batch dimension and runs on the calling thread.
 
 A plain ``lax.map`` over a batch axis that jit shards over devices would make each device
@@ -99,10 +99,13 @@ _cho_solve = sequential(lambda c, b: jax.scipy.linalg.cho_solve((c, True), b), o
 
 
 def cho_factor(a):
-    """Lower Cholesky factor of one SPD matrix a (n, n); one unbatched LAPACK call per member under vmap."""
+    """Lower Cholesky factor of one SPD matrix a (n, n); one unbatched LAPACK call per member under vmap.
+    Not differentiable (neither mode): use it on a ``stop_gradient`` matrix inside
+    ``jax.lax.custom_linear_solve``, as ``reduced._spd_solver`` does."""
     return _cho_factor(a)
 
 
 def cho_solve(c, b):
-    """a^-1 b from the lower factor c of a (``cho_factor``), b (n,) or (n, k); unbatched under vmap."""
+    """a^-1 b from the lower factor c of a (``cho_factor``), b (n,) or (n, k); unbatched under vmap.
+    Not differentiable, not even in b (see ``cho_factor``)."""
     return _cho_solve(c, b)

@@ -104,11 +104,13 @@ def roller_dt(sc, drive, user_dt=None):
     return choose_dt(lim, user_dt, forcible=False), lim
 
 
-def run_roller(sc, n_steps, dt, chunk=500):
-    """Advance; return the final state and per-step (t, R, Omega, orientation) as float64 arrays."""
+def run_roller(sc, n_steps, dt, chunk=500, index=0):
+    """Advance; return the final state and per-step (t, R, Omega, orientation) as float64 arrays,
+    of colloid ``index`` (None: all colloids, an extra axis after time)."""
     from jaxsph.validation_colloids import advance_recorded
 
-    rec = lambda cs: (cs.sim.t, cs.colloids.R[0], cs.colloids.omega[0], cs.colloids.orient[0])
+    sl = slice(None) if index is None else index
+    rec = lambda cs: (cs.sim.t, cs.colloids.R[sl], cs.colloids.omega[sl], cs.colloids.orient[sl])
     return advance_recorded(sc, dt, max(1, int(n_steps)), rec, chunk)
 
 
@@ -168,16 +170,28 @@ def single_roller(**overrides):
     period = 1.0 / drv["freq"]
     n = int(math.ceil(float(opts["n_periods"]) * period / dt))
     t0 = time.perf_counter()
-    _, (t, R, om, _) = run_roller(sc, n, dt)
-    R0 = np.asarray(sc.state.colloids.R[0], np.float64)
+    cs, (t, R, om, _) = run_roller(sc, n, dt, index=None)
     z_wall = float(sc.ext.wall.z)
-    s_rest = float(R0[2]) - z_wall
-    res = analyse_roller(t, R, om, R0, period=period, radius=1.0, z_wall=z_wall, s_rest=s_rest,
-                         heading_deg=a["heading"], skip_periods=int(opts["skip_periods"]), box=sc.static.box)
-    rolls = (0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 0.25
-             and res["direction_cos_vs_no_slip_rolling"] >= 0.9)
+    per = [analyse_roller(t, R[:, k], om[:, k], np.asarray(sc.state.colloids.R[k], np.float64), period=period,
+                          radius=1.0, z_wall=z_wall, s_rest=float(sc.state.colloids.R[k, 2]) - z_wall,
+                          heading_deg=a["heading"] + 180.0 * k, skip_periods=int(opts["skip_periods"]),
+                          box=sc.static.box) for k in range(R.shape[1])]
+    res = per[0]
+    rolls = all(0.9 <= r["turns_per_period"] <= 1.1 and r["distance"] >= 0.25
+                and r["direction_cos_vs_no_slip_rolling"] >= 0.9 for r in per)
+    extra = {}
+    if a["pair"]:  # the mirror pair (scene option): both rollers' numbers, and the scored ones at their worst
+        res = {**res, "lateral_deviation": max(r["lateral_deviation"] for r in per)}
+        extra = dict(pair_slip_factor=[r["slip_factor"] for r in per],
+                     pair_speed_over_w_a=[r["speed_over_w_a"] for r in per])
+    from jaxsph import state as S
+
+    fluid = np.asarray(cs.sim.particles.kind) == S.FLUID
+    u_f = np.asarray(cs.sim.particles.v, np.float64)[fluid].mean(0)
     out = _result("single_roller", "max lateral deviation from the start-end chord / chord length",
-                  res["lateral_deviation"], 0.05, rolls=bool(rolls), **res, lam=a["lam"], omega_tau=a["omega_tau"],
+                  res["lateral_deviation"], 0.05, rolls=bool(rolls), **res, **extra, wall_friction=a["wall_friction"],
+                  pair=bool(a["pair"]), fluid_mean_speed_over_w_a=float(np.hypot(u_f[0], u_f[1]) * period / (2 * math.pi)),
+                  lam=a["lam"], omega_tau=a["omega_tau"],
                   freq=drv["freq"], moment=drv["moment"], tau=drv["tau"], n_radius=a["n_radius"],
                   n_particles=sc.static.n, steps=n, dt=dt, steps_per_period=period / dt,
                   dt_limits={k: float(v) for k, v in lim.items()}, wall_s=time.perf_counter() - t0)

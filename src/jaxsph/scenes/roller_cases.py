@@ -167,8 +167,8 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                   density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 3.0, b0: float = 1.0,
                   tilt: float = 45.0, heading: float = 30.0, g: float = 1.0, contact_ratio: float = 10.0,
                   c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
-                  h_res: float = 0.0, wall_friction: float = 0.0, kernel: str = "quintic", h_factor: float = 0.0,
-                  dtype: str = "float32") -> rigid.ColloidScene:
+                  h_res: float = 0.0, wall_friction: float = 0.0, pair: bool = False, kernel: str = "quintic",
+                  h_factor: float = 0.0, dtype: str = "float32") -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
@@ -177,7 +177,15 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     inner region up to h_res = a; 'stokes'; 'off' (or False)); h_res in units of a (h_res = 1/n_radius
     is the first version's film up to dx). wall_friction: zeta of the optional contact friction with the
     substrate (``contact`` docstring, 3.; 0 = off, the default), load factor 1 at the rest height;
-    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip."""
+    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip.
+    pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
+    (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
+    rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
+    the fluid, so the periodic cell has no belt flow (a lone roller with contact friction dragged
+    the cell's fluid to 0.16 w a in 5 periods; the pair leaves 5e-4 w a). With two colloids the
+    dipole, steric and dipole-torque terms of ``rigid.external_forces`` are on; the field of one at
+    the other, box_y apart, is ~1e-6 of the drive field in these units (2e-6 at w tau = 4),
+    negligible. Roller 0 is the first of the pair."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(box_x=box_x, box_y=box_y, box_z=box_z, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau,
             b0=b0, g=g, contact_ratio=contact_ratio, c_ratio=c_ratio, nu=nu)
@@ -189,16 +197,19 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
         raise ConfigError(f"scene.box_x/box_y/box_z = {box_x}, {box_y}, {box_z}: each must be >= 2.5 radii")
     rho0, a = 1.0, 1.0
     dx = a / n_radius
-    nx, ny, nz = (int(round(b * n_radius)) for b in (box_x, box_y, box_z))
+    nx, ny, nz = (int(round(b * n_radius)) for b in (box_x, box_y * (2 if pair else 1), box_z))
     fluid_all, walls, box, pad, h, cutoff = _slab(nx, ny, nz, dx, kernel, h_factor)
     drv = drive_parameters(density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, b0=b0, rho0=rho0, nu=nu)
     c0 = c0 or c_ratio * drv["omega"] * a
     s_eq = contact.rest_height(a, contact_ratio, 1.0)
-    centre = [box[0] / 2, box[1] / 2, pad + s_eq]
+    yc = box[1] / 4 if pair else box[1] / 2
+    centres = [[box[0] / 2, yc, pad + s_eq]] + ([[box[0] / 2, 3 * yc, pad + s_eq]] if pair else [])
     th, ph = math.radians(tilt), math.radians(heading)
     mvec = drv["moment"] * np.array([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+    if pair:
+        mvec = np.stack([mvec, mvec * np.array([-1.0, -1.0, 1.0])])
     return _roller_scene("single_roller", fluid_all=fluid_all, walls=walls, box=box, pad=pad, h=h, cutoff=cutoff,
-                         dx=dx, H=nz * dx, centres=[centre], radius=a, moments=mvec, rho0=rho0, nu=nu, c0=c0, g=g,
+                         dx=dx, H=nz * dx, centres=centres, radius=a, moments=mvec, rho0=rho0, nu=nu, c0=c0, g=g,
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
                          kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
                          wall_friction=wall_friction)
