@@ -595,7 +595,7 @@ def _describe_roller(run) -> str:
             f"roller in water at 40 Hz has Lambda = 136, w tau = 0.54), "
             + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting), " if run["wall_friction"] else
                "no contact friction, ")
-            + ("a mirror pair (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
+            + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
             + f"{run['n_steps']} steps of dt = {run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); "
             f"wall {run['wall']:.1f} s")
 

@@ -70,6 +70,28 @@ speed 0.068 Omega a in a 6 x 6 x 4 a cell), which the slip here includes. w tau 
 (``scenes.roller_cases``), where this drive does not turn the lone roller over.
 (The w tau = 2 rows ran before the rigid.py ghost-velocity change of the colloid helper;
 the default row was rerun after it with identical numbers.)
+
+With the optional contact friction (``contact`` docstring, 3.; scene option ``wall_friction``,
+zeta = 0.94 set beforehand for a slip of 0.275, see ``reproduce.FULL_ROLLER_SETTING``), a = 3 dx,
+5 periods, window periods 2-5, float32, load ~2-3 (2026-12-14):
+
+| w tau | cell | turns/period | lateral dev. | V/(w a) | V/(Omega a) | mean fluid speed / (w a) | mean s/a per period (rest 1.096) | wall |
+|---|---|---|---|---|---|---|---|---|
+| 3 | one roller | 0.67 (loses the field) | 18 % | 0.12 | 0.18 | -- | 1.098 .. 1.090 | 221 s |
+| 4 | one roller (belt flow) | 1.00 | -- | 0.28, 0.33, 0.36, 0.37 (periods 2-5) | -- | 0.16 | 1.098 .. 1.075 | 421 s |
+| **4** | **pair** (8100 particles) | 1.000 | 4.0 % | **0.309** | 0.309 | 5e-4 | 1.098, 1.086, 1.078, 1.074, 1.075 | 663 s |
+| **5** | **pair** | 0.999 | 3.8 % | **0.341** | 0.342 | 1.3e-3 | 1.098, 1.083, 1.069, 1.058, 1.063 | 583 s |
+| **6** | **pair** | 1.000 | 2.9 % | **0.376** | 0.376 | 4e-4 | 1.098, 1.076, 1.059, 1.047 | 519 s |
+
+So with a stated friction the lone roller rolls straight at the paper's slip (0.31 at w tau = 4,
+0.34 at 5, inside 0.2-0.35; 0.38 at 6, outside), but the slip rises with the drive frequency
+where the paper's is flat at 0.25-0.3, and the roller sinks instead of lifting: its mean height
+falls by 2-5 % of a over the run, the more the faster it rolls. Sinking compresses the contact
+and raises the friction's load factor ((1.096/1.047)^25 = 3.1 at w tau = 6), which is at least
+part of the rising slip. What pushes the fast roller down (a suction in the under-resolved gap
+region is a candidate) was not investigated. A lone roller per periodic cell drags the cell's
+fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
+measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
 """
 
 from __future__ import annotations
