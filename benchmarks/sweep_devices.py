@@ -27,11 +27,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _report  # noqa: E402  (no jax import: the device count is set per child process)
 
 CASES = (("1dev_batched", 1, "batched"), ("1dev_sequential", 1, "sequential"),
          ("2dev_sequential", 2, "sequential"), ("2dev_cg", 2, "cg"))
@@ -149,8 +151,7 @@ def main():
     if a.child:
         return _child(a)
     parts = set(a.only.split(","))
-    res = dict(machine=platform.processor() or platform.machine(), cpu_count=os.cpu_count(),
-               started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), load_avg_start=os.getloadavg())
+    res = dict(**_report.machine(), started=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), load_avg_start=os.getloadavg())
     if "hang" in parts:
         small = ["--n", "32", "--steps", "120", "--grid", "4x2", "--reps", "1"]
         seq = [_spawn(small, 2, "sequential", a.hang_timeout) for _ in range(a.hang_runs)]
@@ -185,11 +186,7 @@ def main():
         res["speed"] = speed
     res["load_avg_end"] = os.getloadavg()
     res["finished"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
-    text = json.dumps(res, indent=1)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as fh:
-            fh.write(text + "\n")
+    _report.emit(res, a.json)
 
 
 if __name__ == "__main__":
