@@ -112,6 +112,9 @@ The choice made here (two parts)
    ~30 % above the exact ones (translation f_tt = 2.93 against 2.26); the ratio f_tr / f_tt,
    which is all that matters without friction, is right to 2 %. Where the load factor has no
    load to follow (``wall_rolling``, height held, no contact push) the friction acts at factor 1.
+   On the full-model lone roller (``validation_rollers`` docstring; pair cell, a = 3 dx) zeta =
+   0.94 gives V / (w a) = 0.309 / 0.341 / 0.376 at w tau = 4 / 5 / 6, and the fast roller sinks
+   by 2-5 % of a, which raises the load factor.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)
