@@ -99,15 +99,25 @@ def test_colloid_scene_bad_option_exit_2(tmp_path, capsys, key, value, match):
     assert match in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("name", ["single_roller.toml", "roller_ensemble.toml"])
-def test_bundled_colloid_examples_are_valid_configs(name):
+@pytest.mark.parametrize("name,scene", [("single_roller.toml", "single_roller"),
+                                        ("roller_ensemble.toml", "roller_ensemble"),
+                                        ("single_roller_friction.toml", "single_roller")])
+def test_bundled_colloid_examples_are_valid_configs(name, scene):
     from pathlib import Path
 
     from jaxsph.config import load_config
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "examples" / name)
-    assert cfg.scene_name == name.removesuffix(".toml")
+    assert cfg.scene_name == scene
     assert cfg.t_end > 0
+    if name == "single_roller_friction.toml":  # the example is reproduce's setting, three field periods
+        from jaxsph import reproduce
+        from jaxsph.scenes import roller_cases
+
+        for k, v in reproduce.FULL_ROLLER_SETTING:
+            assert cfg.scene_kwargs[k] == v
+        drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=cfg.scene_kwargs["omega_tau"], b0=1.0)
+        assert cfg.t_end == pytest.approx(3.0 / drv["freq"], rel=1e-3)
 
 
 def test_forced_dt_is_not_second_guessed_after_each_chunk(tmp_path, capsys):
