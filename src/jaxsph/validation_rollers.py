@@ -88,8 +88,12 @@ So with a stated friction the lone roller rolls straight at the paper's slip (0.
 where the paper's is flat at 0.25-0.3, and the roller sinks instead of lifting: its mean height
 falls by 2-5 % of a over the run, the more the faster it rolls. Sinking compresses the contact
 and raises the friction's load factor ((1.096/1.047)^25 = 3.1 at w tau = 6), which is at least
-part of the rising slip. What pushes the fast roller down (a suction in the under-resolved gap
-region is a candidate) was not investigated. A lone roller per periodic cell drags the cell's
+part of the rising slip. What pushes it down is the SPH's vertical hydrodynamic force, and it is
+there without friction too: a = 2 dx, pair cell, w tau = 6 (rotational Reynolds number
+w a^2 / nu = 10), period-mean f_hydro_z over periods 2-4 = -1.07 / -1.66 / -1.35 W with no
+friction (height 1.066 / 1.056 / 1.058 a) and -1.81 / -2.59 / -2.59 W with zeta = 0.94 (1.057 /
+1.045 / 1.040 a), W the buoyant weight (/tmp script, not kept). Whether that downward force is
+physical at this Reynolds number or an SPH artefact of the under-resolved gap was not settled. A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
 """
