@@ -92,7 +92,7 @@ part of the rising slip. What pushes it down is the SPH's vertical hydrodynamic 
 there without friction too: a = 2 dx, pair cell, w tau = 6 (rotational Reynolds number
 w a^2 / nu = 10), period-mean f_hydro_z over periods 2-4 = -1.07 / -1.66 / -1.35 W with no
 friction (height 1.066 / 1.056 / 1.058 a) and -1.81 / -2.59 / -2.59 W with zeta = 0.94 (1.057 /
-1.045 / 1.040 a), W the buoyant weight (/tmp script, not kept). Whether that downward force is
+1.045 / 1.040 a), W the buoyant weight (``benchmarks/roller_vertical_force.py``). Whether that downward force is
 physical at this Reynolds number or an SPH artefact of the under-resolved gap was not settled. A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
