@@ -40,8 +40,8 @@ calibration, not a prediction); fig3 keeps Table I. The full model (fig4, fig8b,
 nondimensional drive (Lambda = m B0/(I w^2) = 2) chosen so that a lone roller
 rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where the moment
 only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
-(``contact`` docstring, 3.) whose zeta sets the slip, a mirror pair (no belt flow in the
-periodic cell) and w tau = 4; fig8b repeats it at w tau = 4, 5, 6 (``FIG8_OMEGA_TAUS``) for the
+(``contact`` docstring, 3.) whose zeta sets the slip, a pair turned 180 deg about z (no belt
+flow in the periodic cell) and w tau = 4; fig8b repeats it at w tau = 4, 5, 6 (``FIG8_OMEGA_TAUS``) for the
 slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
@@ -224,8 +224,7 @@ class Runs:
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
                     R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
-                    pair=bool(a["pair"]),
-                    fluid_mean_v=np.asarray(parts.v, np.float64)[fluid].mean(0), unstable_at=None)
+                    pair=bool(a["pair"]), unstable_at=None)
 
     def _roller_model(self, f, h0):
         """(state0, params, static) of a roller phase from the --params sweep config."""
