@@ -251,7 +251,10 @@ def fit(loss_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec],
     z0 = to_unconstrained(specs, {s.name: s.init for s in specs})
     f = lambda z: loss_of_params(to_physical(specs, z))
     opt = make_optimizer(method, learning_rate=learning_rate, clip_norm=clip_norm)
-    state = opt.init(z0)
+    # optax.lbfgs's initial state holds weakly typed scalars, the state the step returns strongly
+    # typed ones: without this cast the jitted step is compiled twice (the model once per
+    # compilation, 24 s of the bundled campaign's 119 s on one core)
+    state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.result_type(x)), opt.init(z0))
     if method == "lbfgs":
         vg = optax.value_and_grad_from_state(f)
 
@@ -299,7 +302,7 @@ def fit(loss_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec],
                 converged = True
                 break
     bar.close()
-    v_end = float(jax.jit(f)(z))
+    v_end = float(step(z, state)[2])  # the loss at z, from the step already compiled
     hist.append(v_end)
     if v_end > best[0]:  # Adam may end above its best iterate
         z, v_end = best[1], best[0]
@@ -318,10 +321,37 @@ def gauss_newton(residual_of_params: Callable[[dict], jax.Array], specs: Sequenc
     (J^T J)^-1, else it is scaled by s^2 = RSS / (n - p).
     """
     names = [s.name for s in specs]
-    x = jnp.stack([jnp.asarray(values[n], jnp.zeros(()).dtype) for n in names])
-    rf = lambda x: residual_of_params({n: x[i] for i, n in enumerate(names)})
-    r = np.asarray(rf(x), float)
-    J = np.asarray(jax.jacfwd(rf)(x), float)  # (n, p), p forward passes
+    r, J, _ = residual_jacobian(lambda p: (residual_of_params(p), None), names)(values)
+    return gauss_newton_from(r, J, names, values, sigma_given=sigma_given, n_valid=n_valid)
+
+
+def residual_jacobian(residual_and_aux: Callable[[dict], tuple], names: Sequence[str]):
+    """Compiled ``values -> (r (n,), J (n, p), aux)`` (numpy) of ``residual_and_aux(dict) -> (r, aux)``.
+
+    One forward-mode pass (``jax.jacfwd``, p tangents) gives the residuals, their Jacobian
+    with respect to the physical parameters ``names`` and the auxiliary output (e.g. the
+    model's prediction), so a campaign compiles its model once for all three.
+    """
+    names = list(names)
+
+    def g(x):
+        r, aux = residual_and_aux({n: x[i] for i, n in enumerate(names)})
+        return r, (r, aux)
+
+    jac = jax.jit(jax.jacfwd(g, has_aux=True))
+
+    def run(values):
+        x = jnp.stack([jnp.asarray(values[n], jnp.zeros(()).dtype) for n in names])
+        J, (r, aux) = jac(x)
+        return np.asarray(r, float), np.asarray(J, float), jax.tree_util.tree_map(np.asarray, aux)
+
+    return run
+
+
+def gauss_newton_from(r, J, names, values, *, sigma_given: bool, n_valid: Optional[int] = None):
+    """``gauss_newton`` from residuals r (n,) and their Jacobian J (n, p) at ``values``."""
+    names = list(names)
+    x = np.array([float(values[n]) for n in names])
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
         bad = [n for i, n in enumerate(names) if not np.all(np.isfinite(J[:, i]))]
         raise FloatingPointError(f"Gauss-Newton: non-finite {'residuals' if not np.all(np.isfinite(r)) else 'Jacobian'}"
@@ -332,7 +362,7 @@ def gauss_newton(residual_of_params: Callable[[dict], jax.Array], specs: Sequenc
     rss = float(r @ r)
     chi2_red = rss / max(n - p, 1)
     # column scaling keeps J^T J well conditioned when parameters differ by many decades
-    sc = np.where(np.abs(np.asarray(x)) > 0, np.abs(np.asarray(x)), 1.0)
+    sc = np.where(np.abs(x) > 0, np.abs(x), 1.0)
     Js = J * sc[None, :]
     try:
         cov_s = np.linalg.inv(Js.T @ Js)
@@ -727,6 +757,20 @@ def radial_profiles(r, v, r_eval: dict, width):
     return jnp.concatenate(out)
 
 
+def window_sharding(n_windows, devices=None):
+    """NamedSharding of a window axis over the local devices, or None (one device, or
+    ``n_windows`` not a multiple of the device count: the windows then run on one device).
+
+    On a CPU with ``XLA_FLAGS=--xla_force_host_platform_device_count=K`` (``jaxsph --devices K``)
+    the K host devices run their windows at the same time, one core each.
+    """
+    devices = list(devices or jax.local_devices())
+    if len(devices) < 2 or n_windows % len(devices):
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("window",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("window"))
+
+
 class Forward:
     """Model observable of a campaign as a function of the fitted parameters.
 
@@ -759,6 +803,7 @@ class Forward:
                 states = [_window_starts(s0, sp, static, w["spinup_periods"], 1, 1) for s0 in states]
                 states = [jax.tree_util.tree_map(lambda a: a[0], s0) for s0 in states]
             self.starts = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states)
+        self.window_sharding = window_sharding(w["n_windows"])
         n_per = w["relax_periods"] + w["observe_periods"]
         fits_noise = any(s.name == "noise" for s in camp.specs)
         self.static = dataclasses.replace(static, n_steps=n_per * spp, record_every=spp // fpp,
@@ -804,7 +849,10 @@ class Forward:
 
         p = self.params(theta)
         run = lambda s: self.observe(reduced.simulate(s, p, self.static)[1])
-        return jax.vmap(run)(self.starts)
+        starts = self.starts
+        if self.window_sharding is not None:  # each device runs its share of the windows
+            starts = jax.lax.with_sharding_constraint(starts, self.window_sharding)
+        return jax.vmap(run)(starts)
 
     def predict(self, theta):
         return self.predict_windows(theta).mean(0)
@@ -866,8 +914,13 @@ class _WeightedData:
 
     def residuals(self, theta):
         """Weighted residuals of the model's observable against the data (n,)."""
-        r, _ = weighted_residuals(self.forward.predict(theta), self.target, self.sigma, self.mask)
-        return r
+        return self.residuals_and_prediction(theta)[0]
+
+    def residuals_and_prediction(self, theta):
+        """(weighted residuals (n,), the model's observable (n,))."""
+        pred = self.forward.predict(theta)
+        r, _ = weighted_residuals(pred, self.target, self.sigma, self.mask)
+        return r, pred
 
 
 class Problem(_WeightedData):
@@ -910,18 +963,20 @@ def run_campaign(camp: Campaign, *, progress=True, data=None, dtype=None) -> tup
     values, hist, converged = fit(prob.loss, camp.specs, method=f["method"], steps=f["steps"],
                                   learning_rate=f["learning_rate"], clip_norm=f["clip_norm"],
                                   tol=f["tol"], progress=progress, desc=f"calibrate {camp.name}")
-    stderr, cov, chi2, _ = gauss_newton(prob.residuals, camp.specs, values,
-                                        sigma_given=prob.sigma_given, n_valid=prob.n_valid)
-    wall = time.perf_counter() - t0
     names = [s.name for s in camp.specs]
+    # residuals, Jacobian and prediction at the fit, and the prediction at the start values,
+    # from one compiled forward-mode function
+    jac = residual_jacobian(prob.residuals_and_prediction, names)
+    r, J, pred_fit = jac(values)
+    stderr, cov, chi2, _ = gauss_newton_from(r, J, names, values, sigma_given=prob.sigma_given,
+                                             n_valid=prob.n_valid)
+    pred_init = jac({s.name: s.init for s in camp.specs})[2]
+    wall = time.perf_counter() - t0
     res = FitResult(names=names, values=np.array([values[n] for n in names]), stderr=stderr,
                     cov=cov, init=np.array([s.init for s in camp.specs]), loss_history=hist,
                     chi2_red=chi2, n_data=prob.n_valid, sigma_given=prob.sigma_given,
                     method=f["method"], converged=converged, wall_s=wall,
                     units=[s.unit for s in camp.specs])
-    pred = jax.jit(prob.forward.predict)
-    pred_fit = np.asarray(pred({n: values[n] for n in names}))
-    pred_init = np.asarray(pred({s.name: s.init for s in camp.specs}))
     if camp.data["kind"] == "track":
         res.extra.update(prob.forward.summary(values, dict(zip(names, stderr)), pred_fit, prob))
     if prob.forward.with_phi_r:
