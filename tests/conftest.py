@@ -7,6 +7,9 @@ Float32 is the default everywhere; tests that need float64 (gradient checks) use
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before anything loads OpenBLAS (jaxsph.reduced)
+# the CLI's persistent compilation cache stays off in tests (every compile is measured fresh, and
+# nothing is written under the home directory); tests/test_cli_run.py checks its rules
+os.environ.setdefault("JAXSPH_CACHE_DIR", "")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -160,3 +160,24 @@ def test_sigterm_marks_interrupted_and_keeps_checkpoint(tmp_path):
         assert f.attrs["status"] == "interrupted" and not bool(f.attrs["complete"])
     assert jio.read_checkpoint(tmp_path / "o.ckpt.h5").step > 0
     assert not (tmp_path / "o.h5").exists()
+
+
+def test_compilation_cache_dir_rules(tmp_path, monkeypatch):
+    """The CLI's persistent XLA cache: default under XDG_CACHE_HOME, JAXSPH_CACHE_DIR names or
+    (empty) disables it, a user's JAX_COMPILATION_CACHE_DIR wins, an unwritable place turns it off."""
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.delenv("JAXSPH_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cli.compilation_cache_dir() == str(tmp_path / "xdg" / "jaxsph" / "xla")
+    assert (tmp_path / "xdg" / "jaxsph" / "xla").is_dir()
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", str(tmp_path / "mine"))
+    assert cli.compilation_cache_dir() == str(tmp_path / "mine")
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", "")
+    assert cli.compilation_cache_dir() is None
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", str(blocker / "xla"))
+    assert cli.compilation_cache_dir() is None
+    monkeypatch.setenv("JAXSPH_CACHE_DIR", str(tmp_path / "mine"))
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert cli.compilation_cache_dir() is None

@@ -37,11 +37,40 @@ def build_parser(command=None) -> argparse.ArgumentParser:
     return parser
 
 
+def compilation_cache_dir():
+    """Directory of the persistent XLA compilation cache the command uses, or None (off).
+
+    ``JAXSPH_CACHE_DIR`` names it (an empty value switches the cache off); by default it is
+    ``$XDG_CACHE_HOME/jaxsph/xla`` (``~/.cache/jaxsph/xla``). A ``JAX_COMPILATION_CACHE_DIR``
+    the user set already is left to jax. Compilations over a second are stored (keyed by the
+    program, jax version and flags), so a repeated command loads them: the bundled
+    calibration compiles its model for ~35 s on one core the first time and ~3 s after.
+    """
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return None
+    d = os.environ.get("JAXSPH_CACHE_DIR")
+    if d is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        d = os.path.join(base, "jaxsph", "xla")
+    if not d:
+        return None
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError:  # read-only home, say: run without the cache
+        return None
+    return d if os.access(d, os.W_OK) else None
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     # one OpenBLAS thread for jaxlib's LAPACK calls (see jaxsph.reduced); before any import
     # that could load scipy's OpenBLAS
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cache = compilation_cache_dir()
+    if cache is not None:
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", cache)
     if "--x64" in argv:
         import jax
 
