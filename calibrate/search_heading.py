@@ -10,6 +10,13 @@ speed per frequency, and the objective).
 
     python calibrate/search_heading.py --n-cand 40 --batch 8 --log calibrate/heading_search_log.jsonl
 
+With heading alignment (candidates carrying align / selfalign, reduced.roller_heading_rate),
+the scan behind calibrate/sweep_rollers_heading.toml (log calibrate/heading_align_search_log.jsonl):
+
+    python calibrate/search_heading.py --cands '[{"inertia_factor": 35, "alpha_r_factor": 13.3,
+        "hydro": 0, "kappa": 6.7e-7, "noise": 0.5, "alpha_s": 0.3, "align": 1, "selfalign": 1}]' \
+        --batch 1 --seed 0 --log calibrate/heading_align_search_log.jsonl
+
 Objective (lower is better; 0 = the paper's order at these frequencies):
     gas     max(0, |phi_R|(10) - 0.15) + max(0, 0.2 mm/s - v(10)) / 0.2 mm/s
     flock   distance of |phi_R|(25) and |phi_R|(40) from [0.1, 0.4]
@@ -73,7 +80,7 @@ def objective(phi, sg, v):
     return gas + flock + vortex
 
 
-def make_model(n, seed, friction, n_periods, n_sub, alpha_s0=0.3):
+def make_model(n, seed, friction, n_periods, n_sub, alpha_s0=0.3, heading=False):
     """(state0, base params, static): hydro and heading noise switched on (values per candidate)."""
     d = {"model": {"kind": "rollers", "n": n, "seed": seed},
          "params": {"radius": "60 um", "moment": "2e-5 emu", "alpha_s": alpha_s0, "viscosity": "1 mPa s",
@@ -85,7 +92,7 @@ def make_model(n, seed, friction, n_periods, n_sub, alpha_s0=0.3):
         d["params"].update(friction=1.0, friction_mode="alignment")
     cfg = S.config_from_dict(d)
     s0, p, st = S.build_model(cfg)
-    st = dataclasses.replace(st, n_sub=n_sub)
+    st = dataclasses.replace(st, n_sub=n_sub, heading_alignment=heading)
     return s0, p, st
 
 
@@ -103,8 +110,10 @@ def batch_params(base, cands, f_values, h0):
         inertia=col(lambda c, f: i0 * c["inertia_factor"]), alpha_r=col(lambda c, f: r0 * c["alpha_r_factor"]),
         hydro=col(lambda c, f: c["hydro"]), kappa=col(lambda c, f: c["kappa"]), noise=col(lambda c, f: c["noise"]),
         alpha_s=col(lambda c, f: c["alpha_s"]), friction=col(lambda c, f: c.get("friction", 0.0)),
+        align=col(lambda c, f: c.get("align", 0.0)), selfalign=col(lambda c, f: c.get("selfalign", 0.0)),
         **{k: jnp.broadcast_to(getattr(base, k), (len(rows),)) for k in base._fields
-           if k not in ("f", "b0", "inertia", "alpha_r", "hydro", "kappa", "noise", "alpha_s", "friction")})
+           if k not in ("f", "b0", "inertia", "alpha_r", "hydro", "kappa", "noise", "alpha_s", "friction",
+                        "align", "selfalign")})
 
 
 def evaluate(s0, base, st, cands, f_values, h0, n_window):
@@ -132,6 +141,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0, help="scene seed (positions, tilts, noise key)")
     ap.add_argument("--rng", type=int, default=0, help="seed of the candidate sampler")
     ap.add_argument("--friction", action="store_true", help="alignment friction on (sampled 0.3-30)")
+    ap.add_argument("--heading", action="store_true",
+                    help="heading alignment on (reduced.roller_heading_rate; give align/selfalign in --cands)")
     ap.add_argument("--n-periods", type=int, default=150)
     ap.add_argument("--window", type=int, default=50)
     ap.add_argument("--h0", type=float, default=50.0)
@@ -150,7 +161,8 @@ def main():
         rng = np.random.default_rng(a.rng)
         fixed = json.loads(a.fix)
         cands = [sample(rng, keys, fixed) for _ in range(a.n_cand)]
-    s0, base, st = make_model(a.n, a.seed, a.friction or any("friction" in c for c in cands), a.n_periods, 2)
+    s0, base, st = make_model(a.n, a.seed, a.friction or any("friction" in c for c in cands), a.n_periods, 2,
+                              heading=a.heading or any("align" in c or "selfalign" in c for c in cands))
     if a.n_sub <= 0:
         i_min = min(c["inertia_factor"] for c in cands)
         pmin = base._replace(inertia=base.inertia * i_min)

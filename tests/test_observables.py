@@ -186,3 +186,18 @@ def test_lift_and_flock_colours():
     rgb = np.asarray(obs.flock_colours(v))
     np.testing.assert_allclose(rgb, [[0.5, 1.0, 0], [1.0, 0.5, 0], [0.5, 0.0, 0], [0.0, 0.5, 0]], atol=1e-6)
     assert rgb.min() >= 0 and rgb.max() <= 1
+
+
+def test_neighbour_alignment_counts_only_close_pairs():
+    """<vhat_i . vhat_j> over pairs closer than the cutoff: co-moving pair +1, head-on -1, a far
+    third particle ignored, 0 when no pair is close; leading (frame) axes broadcast."""
+    r = jnp.asarray([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0]])
+    co = jnp.asarray([[1.0, 0.0], [2.0, 0.0], [0.0, 1.0]])
+    head_on = jnp.asarray([[1.0, 0.0], [-3.0, 0.0], [1.0, 0.0]])
+    out = obs.neighbour_alignment(jnp.stack([r, r]), jnp.stack([co, head_on]), cutoff=2.0)
+    np.testing.assert_allclose(np.asarray(out), [1.0, -1.0], atol=1e-6)
+    assert float(obs.neighbour_alignment(r, co, cutoff=0.5)) == 0.0
+    # perpendicular close pair: 0; with a third close particle the pair mean of the 3 pairs
+    r3 = jnp.asarray([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    v3 = jnp.asarray([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    np.testing.assert_allclose(float(obs.neighbour_alignment(r3, v3, cutoff=1.5)), (0.0 + 1.0 + 0.0) / 3, atol=1e-6)

@@ -174,6 +174,38 @@ def test_sharded_over_two_host_devices(small_cfg):
     assert res.stdout.strip().startswith("OK")
 
 
+def test_rollers_phase_order_heading_4x4():
+    """The issue's phase order on the heading-alignment config (calibrate/sweep_rollers_heading.toml,
+    a stated calibration: I x 35, alpha_r x 13.3, heading noise 0.5 rad^2/s, align = selfalign = 1,
+    reduced.roller_heading_rate), 4x4 grid compiled once, N = 64, 150 periods, last 50, as
+    `jaxsph sweep` runs it. At 50 Oe (the paper's amplitude), as the frequency rises:
+    * gas at 10 Hz: |phi_R| < 0.15 (random headings give 1/sqrt(pi N) = 0.07 at N = 64; issue 5's
+      0.1 is for the paper's 220), rollers moving (> 0.2 mm/s), no co-moving neighbours
+      (flock_order < 0.3);
+    * flocking at 40 Hz: 0.1 < |phi_R| < 0.4 (issue 5's band) with neighbours moving together
+      (flock_order > 0.4);
+    * vortex at 60 Hz: |phi_R| > 0.8 and flock_order > 0.8.
+    Measured, seeds 0-3 (seed 0 is the config's): |phi_R| = 0.098 / 0.097 / 0.087 / 0.079,
+    0.18 / 0.25 / 0.13 / 0.15, 0.96 / 0.99 / 0.84 / 0.89 at 10 / 40 / 60 Hz; flock_order 0 (no
+    pairs closer than 4 a), 0.62-0.66, 0.94-0.95. ~25 s on one core."""
+    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml"))
+    s0, base, st = S.build_model(cfg)
+    assert st.heading_alignment and cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
+    S._RUNNERS.clear()
+    before = S.TRACE_COUNT["batch"]
+    n_window = cfg.window_periods * cfg.steps_per_period // st.every
+    m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)  # as the CLI: one batch
+    assert S.TRACE_COUNT["batch"] - before == 1
+    phi, flock, speed = m["phi_R"][:, 1], m["flock_order"][:, 1], m["speed"][:, 1]
+    gas = phi[0] < 0.15 and speed[0] > 0.2e-3 and flock[0] < 0.3
+    flocking = 0.1 < phi[2] < 0.4 and flock[2] > 0.4
+    vortex = phi[3] > 0.8 and flock[3] > 0.8
+    assert gas and flocking and vortex, (f"gas {gas}, flocking {flocking}, vortex {vortex}: |phi_R| = "
+                                         f"{np.array2string(m['phi_R'], precision=3)}, flock_order = "
+                                         f"{np.array2string(m['flock_order'], precision=3)}, speed [mm/s] = "
+                                         f"{np.array2string(1e3 * m['speed'], precision=2)}")
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "known shortfall of the reduced model with Table II values: a lone roller is a damped "

@@ -9,6 +9,8 @@ Positions r and velocities v are (..., N, 2) in-plane arrays [m], [m/s]; leading
   particle i. phi_R = +1 for a rigid counter-clockwise rotation (seen from +z), -1
   clockwise, ~0 for a gas; a translating flock gives ~0 too (use ``polar_order``).
 * polar order  phi_P = |sum_i v_i / |v_i|| / N (1 for a flock moving as one).
+* neighbour alignment  <vhat_i . vhat_j> over the pairs closer than a cutoff (1 when
+  neighbours move together, ~0 for a gas; local flocks give it with phi_R and phi_P small).
 * spinner imbalance I = (N+ - N-)/(N+ + N-), N+ = particles spinning clockwise
   (omega_z < -threshold, seen from +z), N- counter-clockwise (omega_z > threshold); 0 when
   no particle spins.
@@ -60,6 +62,18 @@ def polar_order(v, eps=1e-12):
     """phi_P (...,) in [0, 1]: length of the mean unit velocity."""
     e = v / _safe_norm(v, eps)[..., None]
     return jnp.linalg.norm(jnp.mean(e, axis=-2), axis=-1)
+
+
+def neighbour_alignment(r, v, cutoff, eps=1e-12):
+    """Mean cosine between the velocity directions of the pairs i != j with |r_i - r_j| < cutoff
+    (...,) in [-1, 1]; 0 where no pair is that close."""
+    e = v / _safe_norm(v, eps)[..., None]
+    d = r[..., :, None, :] - r[..., None, :, :]
+    n = r.shape[-2]
+    near = (jnp.sum(d * d, axis=-1) < cutoff * cutoff) & ~jnp.eye(n, dtype=bool)
+    cos = jnp.einsum("...ia,...ja->...ij", e, e)
+    count = jnp.sum(near, axis=(-2, -1))
+    return jnp.sum(jnp.where(near, cos, 0.0), axis=(-2, -1)) / jnp.maximum(count, 1)
 
 
 def mean_speed(v):

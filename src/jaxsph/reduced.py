@@ -228,13 +228,19 @@ NOISE_MODES = ("isotropic", "heading")  # ReducedStatic.noise_mode
 
 # ============================================================================ pytrees
 class RollerState(NamedTuple):
-    """Rollers: r (N, 2) [m], u (N, 3) unit moments, omega (N, 3) [rad/s], t () [s], key (2,)."""
+    """Rollers: r (N, 2) [m], u (N, 3) unit moments, omega (N, 3) [rad/s], t () [s], key (2,).
+
+    vbar (N, 2) [m/s]: the rolling velocity averaged over about the last field period (an
+    exponential average, see ``roller_heading_rate``); carried only with
+    ``ReducedStatic.heading_alignment`` (None otherwise; ``simulate`` starts it at zero).
+    """
 
     r: jax.Array
     u: jax.Array
     omega: jax.Array
     t: jax.Array
     key: jax.Array
+    vbar: Optional[jax.Array] = None
 
 
 class SpinnerState(NamedTuple):
@@ -270,6 +276,11 @@ class ReducedParams(NamedTuple):
              ReducedStatic.contact_friction
     lubrication  viscosity of the squeeze film between approaching spinners [Pa s] (0 = none;
              spinners_scene sets the fluid viscosity; see spinner_lubrication); spinners only
+    align    rollers: strength of the heading alignment with the neighbours' rolling [-]
+             (0 = none; see roller_heading_rate); used only with ReducedStatic.heading_alignment
+    selfalign  rollers: strength of the turn of the rolling direction toward the confinement
+             force [-] (0 = none; see roller_heading_rate); used only with
+             ReducedStatic.heading_alignment
     """
 
     alpha_s: jax.Array
@@ -286,6 +297,8 @@ class ReducedParams(NamedTuple):
     hydro: jax.Array
     friction: jax.Array
     lubrication: jax.Array
+    align: jax.Array
+    selfalign: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -334,6 +347,10 @@ class ReducedStatic:
     friction_mode: which contact friction ``contact_friction`` adds: "full" (default, the
       whole tangential friction of roller_contact_friction) or "alignment" (only its
       rolling-alignment part, with the roller translation it drives; roller_alignment_friction).
+    heading_alignment: rollers only; True turns each roller's rocking plane about the wall
+      normal at the rate of ``roller_heading_rate`` (strengths params.align, params.selfalign)
+      and carries the period-averaged rolling velocity ``RollerState.vbar`` it needs; False
+      (default) skips it at no cost.
     """
 
     kind: str
@@ -354,6 +371,7 @@ class ReducedStatic:
     contact_friction: bool = False
     friction_mode: str = "full"
     noise_mode: str = "isotropic"
+    heading_alignment: bool = False
 
     def __post_init__(self):
         if self.noise_mode not in NOISE_MODES:
@@ -362,6 +380,8 @@ class ReducedStatic:
             raise ConfigError(f"friction_mode: {self.friction_mode!r}; allowed: {', '.join(FRICTION_MODES)}")
         if self.kind not in KINDS:
             raise ConfigError(f"kind: {self.kind!r} is not a model; allowed: {', '.join(KINDS)}")
+        if self.kind == "spinners" and self.heading_alignment:
+            raise ConfigError("heading_alignment: a rollers option (spinners have no rolling direction)")
         if self.kind == "spinners" and self.noise_mode != "isotropic":
             raise ConfigError(f"noise_mode: {self.noise_mode!r} is a rollers option; spinners take 'isotropic'")
         if (self.dt is None) == (self.steps_per_period is None):
@@ -411,17 +431,19 @@ class Trajectory(NamedTuple):
 
 
 def make_params(*, alpha_s, alpha_t, alpha_r, f, b0, moment, radius, mass, inertia, kappa=0.0,
-                noise=0.0, hydro=0.0, friction=0.0, lubrication=0.0, dtype=None) -> ReducedParams:
+                noise=0.0, hydro=0.0, friction=0.0, lubrication=0.0, align=0.0, selfalign=0.0,
+                dtype=None) -> ReducedParams:
     """Build :class:`ReducedParams` from SI numbers, every leaf an array of ``dtype``."""
     dtype = dtype or jnp.zeros(()).dtype
     vals = dict(alpha_s=alpha_s, alpha_t=alpha_t, alpha_r=alpha_r, f=f, b0=b0, moment=moment,
                 radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise, hydro=hydro,
-                friction=friction, lubrication=lubrication)
+                friction=friction, lubrication=lubrication, align=align, selfalign=selfalign)
     for k, v in vals.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ConfigError(f"{k}: must be finite, got {v}")
-    if np.any(np.asarray(lubrication, dtype=float) < 0):
-        raise ConfigError(f"lubrication: must be >= 0 Pa s, got {lubrication}")
+    for k, unit in (("lubrication", " Pa s"), ("align", ""), ("selfalign", "")):
+        if np.any(np.asarray(vals[k], dtype=float) < 0):
+            raise ConfigError(f"{k}: must be >= 0{unit}, got {vals[k]}")
     for k in ("alpha_t", "alpha_r", "radius", "moment", "f"):
         if np.any(np.asarray(vals[k], dtype=float) <= 0):
             raise ConfigError(f"{k}: must be > 0, got {vals[k]}")
@@ -1036,6 +1058,69 @@ def roller_alignment_friction(r, omega, params):
     return force, c * jnp.cross(_Z, force)
 
 
+# ============================================================================ heading alignment
+HEADING_RANGE = 20.0  # radii: centre distance beyond which rollers do not align their headings
+
+
+def _turn_about_z(v, angle):
+    """Vectors v (N, 3) turned about the wall normal z by angle (N,) [rad]."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=-1)
+
+
+def roller_heading_rate(r, vbar, params):
+    """Turning rate of each roller's rolling direction about the wall normal (N,) [rad/s].
+
+    A phenomenological, drag-equivalent stand-in for the two effects that the paper's full
+    model resolves and the plain reduced model lacks (tests/test_sweep.py's phase-order
+    record: nothing there turns a roller's heading toward its neighbours or along the trap):
+
+        dpsi_i/dt = (c_a / a) sum_j w(r_ij) (e_i x vbar_j) . z  +  c_s / (alpha_t a) (e_i x F_c,i) . z
+
+    * e_i = vbar_i/|vbar_i|, vbar_i the rolling velocity alpha_s a (Omega_i x z) averaged over
+      about one field period (``RollerState.vbar``, an exponential average with time constant
+      1/f updated every step; the per-step rolling velocity reverses within a period while the
+      moment rocks, so only its period mean is a heading).
+    * Alignment with the neighbours (c_a = ``params.align``): roller i turns toward the rolling
+      velocity of roller j at a rate |vbar_j| sin(psi_j - psi_i)/a weighted by
+      w = (2a/r_ij)^3 (contact: 1) for r_ij < HEADING_RANGE a and 0 beyond, the decay of a
+      roller's wall-bounded far flow (1/r^3, see ``roller_wall_flow``). A faster neighbour
+      turns it faster, so the alignment grows with the field frequency at fixed noise. It is
+      polar (a roller aligns with, not against, its neighbour) in the spirit of the
+      hydrodynamic alignment of Quincke rollers (Bricard et al. 2013), with a strength to be
+      calibrated, not derived.
+    * Self-alignment with the confinement (c_s = ``params.selfalign``): the confinement force
+      F_c = -2 kappa r (the lens slope) turns the rolling direction toward itself at the rate
+      |F_c|/(alpha_t a) sin(angle from e_i to F_c), i.e. by the angle its drift F_c/alpha_t
+      sweeps over one radius of rolling. Without it, a roller rolling outward climbs the trap
+      until the force balances its rolling, r = V alpha_t/(2 kappa), and stalls there (the
+      heading has no reason to turn); with it, the lens turns the heading back inward and the
+      roller keeps rolling through the trap (a lone one swings through the centre rather than
+      orbiting; tests/test_reduced_heading.py), and aligned groups are bent along the trap
+      into a vortex. Only the steady trap
+      force enters: the dipole and steric forces swing with the moments within each period,
+      and self-aligning to them (measured, 64 rollers, 40 Hz) randomised the headings (no order
+      at c_a up to 10).
+
+    The turn is applied as a rotation of u and Omega about z at the end of each step, so the
+    rocking plane (and with it the rolling direction) turns while the rocking itself is
+    untouched. Cost: one O(N^2) pass per step. Measured: see ``calibrate/sweep_rollers_heading.toml``.
+    """
+    a = params.radius
+    n = r.shape[0]
+    dx = r[None, :, 0] - r[:, None, 0]  # (i, j): r_j - r_i
+    dy = r[None, :, 1] - r[:, None, 1]
+    eye = jnp.eye(n, dtype=bool)
+    d2 = jnp.where(eye, 1.0, dx * dx + dy * dy)
+    w = jnp.where(eye | (d2 > (HEADING_RANGE * a) ** 2), 0.0, (4.0 * a * a / d2) ** 1.5)
+    speed = jnp.sqrt(jnp.sum(vbar * vbar, axis=-1) + 1e-18)  # floor 1 nm/s: finite derivative at rest
+    e = vbar / speed[:, None]  # (0, 0) while vbar = 0: no turn
+    toward_j = e[:, 0:1] * vbar[None, :, 1] - e[:, 1:2] * vbar[None, :, 0]  # (e_i x vbar_j) . z
+    f_c = mag.confinement_forces(r, params.kappa)
+    toward_trap = e[:, 0] * f_c[:, 1] - e[:, 1] * f_c[:, 0]
+    return (params.align * jnp.sum(w * toward_j, axis=1) + params.selfalign * toward_trap / params.alpha_t) / a
+
+
 # ============================================================================ step-size bound
 ROTATION_STEP_TARGET = 0.25  # max (fastest rotational rate) x (sub-step h), see required_n_sub
 
@@ -1185,6 +1270,11 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
         tie = 0.0 * jnp.sum(theta)
         k_planes = tuple(k + tie for k in k_planes)
     roll = params.alpha_s * params.radius * jnp.cross(theta, _Z)[:, :2]
+    vbar = state.vbar
+    if static.heading_alignment:  # turn the rocking planes for the next step (roller_heading_rate)
+        vbar = vbar + (roll / dt - vbar) * (1.0 - jnp.exp(-dt * params.f))
+        turn = dt * roller_heading_rate(state.r, vbar, params)
+        u, omega = _turn_about_z(u, turn), _turn_about_z(omega, turn)
     if static.contact_friction and not align:  # friction force of the mean Omega over the step (linear in Omega)
         force = force + _contact_friction(pairs, theta / dt, params)[0][:, :2]
     if static.hydrodynamics:  # advection by the neighbours' flow over the step (mean Omega_j)
@@ -1197,7 +1287,7 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     # alignment friction: F = -L dr/dt on the whole step displacement, inside the solve
     r = state.r + _implicit_solve(k_planes, params, dt, params.alpha_t * roll + dt * force,
                                   extra=lap_t if align else None)
-    return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key)
+    return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key, vbar=vbar)
 
 
 LUBRICATION_GAP_FLOOR = 0.01  # smooth floor of the gap the squeeze-film drag sees, in radii
@@ -1341,6 +1431,8 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
     record interval is rematerialised in reverse mode (memory ~ one interval).
     """
     every = static.every
+    if static.heading_alignment and state0.vbar is None:
+        state0 = state0._replace(vbar=jnp.zeros_like(state0.r))
     one_step = lambda s: step(s, params, static)
     if static.checkpoint and static.checkpoint_steps:
         # keep the Cholesky factor of the implicit step (N = 220: 0.8 MB a step, ~1 ms to

@@ -11,6 +11,9 @@ averaged over the last ``window_periods`` field periods:
 * ``phi_R``      mean over frames of |rotational order| (observables.rotational_order)
 * ``phi_R_signed`` time mean of the signed rotational order
 * ``polar``      mean polar order of the velocities
+* ``flock_order`` mean neighbour alignment (observables.neighbour_alignment) of the pairs
+  closer than FLOCK_RANGE radii: local flocks (the paper's flocking state) show here while
+  phi_R and the global polar order stay small
 * ``speed``      mean speed [m/s] (per-frame velocities are displacements over one record
   interval, i.e. one field period by default)
 * ``imbalance``  spinner imbalance of the window-averaged spins (spinners only;
@@ -32,7 +35,10 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               reduced.roller_contact_friction; > 0 switches it on),
               friction_mode = "full" (or "alignment": only the rolling-alignment part,
               reduced.roller_alignment_friction),
-              noise_mode = "isotropic" (rollers: or "heading", noise about the wall normal only)
+              noise_mode = "isotropic" (rollers: or "heading", noise about the wall normal only),
+              align = 0.0, selfalign = 0.0 (rollers: heading alignment with the neighbours'
+              rolling and toward the confinement force, reduced.roller_heading_rate; > 0
+              switches it on)
     [time]    steps_per_period = 40 (spinners: 320), n_sub = 10, n_periods = 60, window_periods = 20
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
@@ -70,7 +76,7 @@ _SECTIONS = {
     "model": {"kind", "n", "seed"},
     "params": {"radius", "moment", "alpha_s", "viscosity", "alpha_t", "alpha_r", "alpha_r_factor",
                "inertia_factor", "kappa", "noise", "disc_radius", "hydro", "friction",
-               "friction_mode", "noise_mode"},
+               "friction_mode", "noise_mode", "align", "selfalign"},
     "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
     "grid": set(GRID_KEYS),
 }
@@ -95,6 +101,8 @@ class SweepConfig:
     friction: float = 0.0  # contact friction gamma_c / alpha_t (rollers)
     friction_mode: str = "full"  # reduced.ReducedStatic.friction_mode
     noise_mode: str = "isotropic"  # reduced.ReducedStatic.noise_mode (rollers)
+    align: float = 0.0  # heading alignment with the neighbours (rollers, reduced.roller_heading_rate)
+    selfalign: float = 0.0  # heading turn toward the confinement force (rollers)
     disc_radius: Optional[float] = None
     steps_per_period: int = 40
     n_sub: int = 10
@@ -150,7 +158,7 @@ def config_from_dict(d: dict) -> SweepConfig:
         kw["moment"] = units.parse_quantity(p["moment"], "moment", "params.moment")
     if "viscosity" in p:
         kw["viscosity"] = units.parse_quantity(p["viscosity"], "viscosity", "params.viscosity")
-    for k in ("alpha_s", "alpha_r_factor", "noise", "hydro", "friction"):
+    for k in ("alpha_s", "alpha_r_factor", "noise", "hydro", "friction", "align", "selfalign"):
         if k in p:
             kw[k] = _num(p[k], f"params.{k}", 0.0)
     if "friction_mode" in p:
@@ -238,6 +246,11 @@ def build_model(cfg: SweepConfig, dtype=None):
             raise ConfigError("params.friction: the contact friction is a rollers term; use 0 for spinners")
         p = p._replace(friction=jnp.asarray(cfg.friction, p.f.dtype))
         st = dataclasses.replace(st, contact_friction=True, friction_mode=cfg.friction_mode)
+    if cfg.align > 0 or cfg.selfalign > 0:
+        if cfg.kind != "rollers":
+            raise ConfigError("params.align/selfalign: the heading alignment is a rollers term; use 0 for spinners")
+        p = p._replace(align=jnp.asarray(cfg.align, p.f.dtype), selfalign=jnp.asarray(cfg.selfalign, p.f.dtype))
+        st = dataclasses.replace(st, heading_alignment=True)
     # every grid point shares one static (one compilation): raise n_sub so that the sub-step
     # resolves the fastest rotation of the grid (reduced.required_n_sub; under-resolved
     # sub-steps made lone rollers roll spuriously at low f / high H0)
@@ -256,12 +269,16 @@ def grid_params(base: R.ReducedParams, f_values, h0_values):
     return batch._replace(f=jnp.asarray(ff.ravel(), dt), b0=jnp.asarray(units.oe_to_tesla(hh.ravel()), dt))
 
 
+FLOCK_RANGE = 4.0  # radii: centre distance of the pairs whose alignment is ``flock_order``
+
+
 def point_metrics(traj: R.Trajectory, params: R.ReducedParams, static: R.ReducedStatic, n_window: int):
     """Order parameters of one run over its last ``n_window`` frames (dict of scalars)."""
     r, v = traj.r[-n_window:], traj.v[-n_window:]
     phi = obs.rotational_order(r, v)
     out = dict(phi_R=jnp.mean(jnp.abs(phi)), phi_R_signed=jnp.mean(phi),
-               polar=jnp.mean(obs.polar_order(v)), speed=jnp.mean(obs.mean_speed(v)))
+               polar=jnp.mean(obs.polar_order(v)), speed=jnp.mean(obs.mean_speed(v)),
+               flock_order=jnp.mean(obs.neighbour_alignment(r, v, FLOCK_RANGE * params.radius)))
     if static.kind == "spinners":
         spin = jnp.mean(traj.spin[-n_window:], axis=0)  # interval means: no aliasing
         out["imbalance"] = obs.spinner_imbalance(spin, threshold=0.01 * 2 * jnp.pi * params.f)
@@ -347,7 +364,7 @@ def write_outputs(out_dir, cfg: SweepConfig, f_values, h0_values, metrics, confi
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = ["phi_R", "speed"] + (["imbalance"] if "imbalance" in metrics else [])
+    keys = ["phi_R", "flock_order", "speed"] + (["imbalance"] if "imbalance" in metrics else [])
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
     for ax, k in zip(axes[0], keys):
         data = metrics[k] * (1e3 if k == "speed" else 1.0)
@@ -355,7 +372,8 @@ def write_outputs(out_dir, cfg: SweepConfig, f_values, h0_values, metrics, confi
                        extent=_extent(f_values, h0_values))
         ax.set_xlabel("f [Hz]")
         ax.set_ylabel("H0 [Oe]")
-        ax.set_title({"phi_R": "|phi_R|", "speed": "mean speed [mm/s]", "imbalance": "spinner imbalance"}[k])
+        ax.set_title({"phi_R": "|phi_R|", "flock_order": f"neighbour alignment (< {FLOCK_RANGE:g} a)",
+                      "speed": "mean speed [mm/s]", "imbalance": "spinner imbalance"}[k])
         fig.colorbar(im, ax=ax)
     fig.suptitle(f"reduced model sweep: {cfg.kind}, N = {cfg.n}")
     fig.tight_layout()
@@ -399,11 +417,11 @@ def main(args) -> int:
     h5, png = write_outputs(args.out, dataclasses.replace(cfg, n_sub=static.n_sub), cfg.f, cfg.H0, metrics, text)
     print(f"sweep: {cfg.kind}, N = {cfg.n}, n_sub = {static.n_sub}, {len(cfg.f)} x {len(cfg.H0)} points on "
           f"{len(jax.local_devices())} device(s) in {wall:.1f} s -> {h5}, {png}")
-    print("   f[Hz]  H0[Oe]   |phi_R|   polar   speed[mm/s]" + ("  imbalance" if "imbalance" in metrics else ""))
+    print("   f[Hz]  H0[Oe]   |phi_R|   polar   flock   speed[mm/s]" + ("  imbalance" if "imbalance" in metrics else ""))
     for i, f in enumerate(cfg.f):
         for j, h in enumerate(cfg.H0):
             line = (f"{f:8.2f} {h:7.2f} {metrics['phi_R'][i, j]:9.3f} {metrics['polar'][i, j]:7.3f} "
-                    f"{1e3 * metrics['speed'][i, j]:12.3f}")
+                    f"{metrics['flock_order'][i, j]:7.3f} {1e3 * metrics['speed'][i, j]:12.3f}")
             if "imbalance" in metrics:
                 line += f" {metrics['imbalance'][i, j]:10.3f}"
             print(line)
