@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -102,6 +103,19 @@ def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     RP.reproduce("fig7", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig7")
     assert len(v) == 3 and all(x.startswith("met") for x in v), v
+
+
+@pytest.mark.slow
+def test_fig7_gas_flock_vortex_with_heading_alignment_small(tmp_path):
+    """fig7 with --params calibrate/sweep_rollers_heading.toml (its [phases]: 10, 40, 60 Hz at
+    50 Oe): all three phi_R criteria met. Measured at this scale (48 rollers, 800 periods, seed 0):
+    mean |phi_R| = 0.099 / 0.178 / 0.990 (~3 min on one core)."""
+    cfg = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+    RP.reproduce("fig7", "small", str(tmp_path), params=cfg)
+    v = _verdicts(tmp_path, "fig7")
+    assert len(v) == 3 and all(x.startswith("met") for x in v), v
+    text = (tmp_path / "report.md").read_text()
+    assert "heading alignment 1 / self-alignment 1" in text and "(10 Hz, 50 Oe)" in text
 
 
 @pytest.mark.slow

@@ -133,6 +133,23 @@ Known limits (measured, see the report of issue 4)
   (``static.contact_friction``, roller_contact_friction) adds sliding friction between touching
   rollers; measured there: it brakes co-rolling neighbours and arrests the clusters (|phi_R| up
   to ~1 at 60 Hz at 0.02-1 mm/s) rather than giving the gas -> flock -> vortex order.
+* The phase order with heading alignment (``static.heading_alignment``, roller_heading_rate:
+  each roller turns toward its neighbours' period-mean rolling and toward the lens force; the
+  two missing ingredients (i) and (ii) above, as phenomenological terms). At the stated setting
+  ``calibrate/sweep_rollers_heading.toml`` (I x 35, alpha_r x 13.3, heading noise 0.5 rad^2/s,
+  align = selfalign = 1, lens trap; chosen by a short scan of 12 candidates over I, alpha_r and
+  the two strengths at 10-60 Hz and 50 Oe, calibrate/heading_align_search_log.jsonl: a
+  calibration, not a prediction) the 4x4 sweep (N = 64, 150 periods, last 50) at
+  50 Oe gives |phi_R| = 0.08-0.10 at 10 Hz (gas: no neighbours closer than 4 a, 0.47 mm/s),
+  ~0.05 at 25 Hz, 0.13-0.25 at 40 Hz with co-moving neighbours (flock_order 0.62-0.66: local
+  flocks) and 0.84-0.99 at 60 Hz (vortex), seeds 0-3 (tests/test_sweep.py::
+  test_rollers_phase_order_heading_4x4). Where this comes from: the lone roller's rolling
+  direction persists over a period at 40-60 Hz only (period-to-period cos of the heading change
+  ~0 at 10-25 Hz), and the alignment grows with the neighbours' speed. Caveats: the global
+  polar order stays 0.1-0.2 at 40 Hz (the flocks point different ways); at 30 Oe slow clusters
+  give |phi_R| up to 0.9 at 10 Hz; the vortex's sense is set by the seed; without the
+  self-alignment there is no vortex, with self-alignment to the whole (dipole + steric) force
+  instead of the trap force alone no order at all.
 * The dynamics are chaotic: d loss/d params through a window of P periods grows roughly
   10x per period at 10 Oe (8 rollers), and overflows float32 within ~10 periods for 220
   rollers. Calibrate on many short windows (a few periods each), not one long one.

@@ -169,6 +169,9 @@ class Runs:
         drag factors, hydro, kappa, ...) replace the Table II defaults of the roller runs."""
         self.scale, self.seed, self._cache = scale, seed, {}
         self.roller_params, self.params_source = roller_params, params_source
+        # (f, H0) of each roller phase: ROLLER_PHASES, or the [phases] of the --params config
+        phases = getattr(roller_params, "phases", None)
+        self.roller_phases = ({n: (f, h) for n, f, h in phases} if phases else dict(ROLLER_PHASES))
 
     def rollers(self, phase: str) -> dict:
         if ("rollers", phase) not in self._cache:
@@ -231,7 +234,7 @@ class Runs:
         from jaxsph import sweep, units
 
         sc = self.scale
-        phases = list(ROLLER_PHASES.values())
+        phases = list(self.roller_phases.values())
         cfg = dataclasses.replace(self.roller_params, n=sc.rollers_n, seed=self.seed, n_periods=sc.rollers_periods,
                                   steps_per_period=sc.steps_per_period, f=tuple(p[0] for p in phases),
                                   H0=tuple(p[1] for p in phases))
@@ -246,7 +249,7 @@ class Runs:
         from jaxsph import units
 
         sc = self.scale
-        table = ROLLER_PHASES if kind == "rollers" else SPINNER_PHASES
+        table = self.roller_phases if kind == "rollers" else SPINNER_PHASES
         f, h0 = table[phase]
         if kind == "rollers" and self.roller_params is not None:
             build = lambda ff, hh: self._roller_model(ff, hh)
@@ -295,6 +298,7 @@ class Runs:
                            f"{c.alpha_r_factor:g}, hydro {c.hydro:g}, kappa {float(p.kappa):.3g} N/m, alpha_s "
                            f"{float(p.alpha_s):g}, noise {float(p.noise):g} rad^2/s"
                            f"{' (heading: about the wall normal only)' if c.noise_mode == 'heading' else ''}"
+                           f"{f', heading alignment {c.align:g} / self-alignment {c.selfalign:g}' if c.align or c.selfalign else ''}"
                            f"{f', contact friction {c.friction:g} ({c.friction_mode})' if c.friction > 0 else ''}"
                            " (effective values, not Table II)")
         return dict(kind=kind, phase=phase, f=f, h0=h0, traj=traj, radius=float(p.radius), n=st.n, params_note=params_note,
@@ -448,11 +452,13 @@ def fig5(runs: Runs, out_dir) -> FigureResult:
 def fig7(runs: Runs, out_dir) -> FigureResult:
     from jaxsph import observables as obs
 
-    paper = {"gas": ("~0", lambda x: abs(x) < 0.1, "|phi_R| < 0.1"),
-             "flock": ("~0.24", lambda x: 0.1 <= abs(x) <= 0.4, "0.1 <= |phi_R| <= 0.4"),
-             "vortex": ("~1", lambda x: abs(x) > 0.8, "|phi_R| > 0.8")}
+    # criteria on the time mean of |phi_R| (the sweep's phi_R): a flock's phi_R changes sign as
+    # flocks form and break, so its signed mean tends to 0 over a long run
+    paper = {"gas": ("~0", lambda x: x < 0.1, "mean |phi_R| < 0.1"),
+             "flock": ("~0.24", lambda x: 0.1 <= x <= 0.4, "0.1 <= mean |phi_R| <= 0.4"),
+             "vortex": ("~1", lambda x: x > 0.8, "mean |phi_R| > 0.8")}
     rows, numbers, series, corr = [], {}, {}, {}
-    for phase in ROLLER_PHASES:
+    for phase in runs.roller_phases:
         run = runs.rollers(phase)
         tr = run["traj"]
         phi, mean_phi, mean_abs = _roller_stats(run)
@@ -464,13 +470,13 @@ def fig7(runs: Runs, out_dir) -> FigureResult:
         p, ok, crit = paper[phase]
         rows.append(Row(f"phi_R, {phase} ({run['f']:g} Hz, {run['h0']:g} Oe), mean over second half", p,
                         f"{mean_phi:+.3f} (mean |phi_R| {mean_abs:.3f})", MODEL_REDUCED,
-                        _verdict(run, ok(mean_phi), f"criterion: {crit}")))
+                        _verdict(run, ok(mean_abs), f"criterion: {crit}")))
     img = _plot_fig7(series, corr, out_dir)
     return FigureResult("fig7", "Velocity correlation C(r) and rotational order phi_R(t)", rows, [img],
                         notes=["C(r) here is of the colloid velocities (one-period displacements), not of the "
                                "fluid velocity as in the paper (the reduced model has no fluid).",
-                               "Gas setting 20 Hz / 50 Oe is ours (the paper gives none).",
-                               *(_describe(runs.rollers(p)) for p in ROLLER_PHASES)], numbers=numbers)
+                               "Gas setting {:g} Hz / {:g} Oe is ours (the paper gives none).".format(*runs.roller_phases["gas"]),
+                               *(_describe(runs.rollers(p)) for p in runs.roller_phases)], numbers=numbers)
 
 
 def fig8(runs: Runs, out_dir) -> FigureResult:
@@ -564,7 +570,7 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
 
     expected = {"gas": (0, "uniform"), "flock": (2, "two bands"), "vortex": (1, "one band")}
     rows, numbers, data = [], {}, {}
-    for phase in ROLLER_PHASES:
+    for phase in runs.roller_phases:
         run = runs.rollers(phase)
         tr = run["traj"]
         idx = obs.stroboscopic_frames(tr.t, run["f"])
@@ -583,7 +589,7 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
     img = _plot_fig11(data, out_dir)
     return FigureResult("fig11", "Stroboscopic cos(theta) of the moments", rows, [img], numbers=numbers,
                         notes=["Sampled once per period at the field's zero crossing (t = k/f).",
-                               *(_describe(runs.rollers(p)) for p in ROLLER_PHASES)])
+                               *(_describe(runs.rollers(p)) for p in runs.roller_phases)])
 
 
 def _describe_roller(run) -> str:

@@ -43,6 +43,9 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
     [grid]    f = [10, 20, 30, 40]  (Hz), H0 = [25, 50]  (Oe)   (``--grid`` overrides)
+    [phases]  gas = [10, 50], flock = [40, 50], vortex = [60, 50]  ([f in Hz, H0 in Oe]; optional,
+              rollers; not used by the sweep: the (f, H0) at which ``jaxsph reproduce --params``
+              runs each roller phase with these parameters, all three or none)
 """
 
 from __future__ import annotations
@@ -79,6 +82,7 @@ _SECTIONS = {
                "friction_mode", "noise_mode", "align", "selfalign"},
     "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
     "grid": set(GRID_KEYS),
+    "phases": {"gas", "flock", "vortex"},
 }
 
 
@@ -110,6 +114,7 @@ class SweepConfig:
     window_periods: int = 20
     f: tuple = (10.0, 20.0, 30.0, 40.0)  # [Hz]
     H0: tuple = (25.0, 50.0)  # [Oe]
+    phases: Optional[tuple] = None  # ((name, f [Hz], H0 [Oe]), ...) for jaxsph reproduce --params
 
 
 # ---------------------------------------------------------------------------- config
@@ -186,6 +191,20 @@ def config_from_dict(d: dict) -> SweepConfig:
     for k in GRID_KEYS:
         if k in g:
             kw[k] = _grid_values(g[k], k)
+    ph = d.get("phases")
+    if ph:
+        names = ("gas", "flock", "vortex")
+        if set(ph) != set(names):
+            raise ConfigError(f"phases: give all of {', '.join(names)} as [f_Hz, H0_Oe], got {', '.join(sorted(ph))}")
+        out = []
+        for name in names:
+            v = ph[name]
+            if not (isinstance(v, list) and len(v) == 2):
+                raise ConfigError(f"phases.{name}: expected [f_Hz, H0_Oe], got {v!r}")
+            out.append((name, _num(v[0], f"phases.{name} f", 0.0), _num(v[1], f"phases.{name} H0", 0.0)))
+            if out[-1][1] <= 0 or out[-1][2] <= 0:
+                raise ConfigError(f"phases.{name}: f and H0 must be > 0, got {v!r}")
+        kw["phases"] = tuple(out)
     cfg = SweepConfig(**kw)
     if cfg.window_periods > cfg.n_periods:
         raise ConfigError(f"time.window_periods: {cfg.window_periods} exceeds time.n_periods = {cfg.n_periods}")
