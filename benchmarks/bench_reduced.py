@@ -2,7 +2,7 @@
 
     python benchmarks/bench_reduced.py [--n 220] [--steps 400] [--ensemble 16]
         [--total-steps 10000] [--ensemble-mode map] [--chunk 25] [--grid 4x4]
-        [--sweep-n 64] [--sweep-steps 400] [--only rollout,gradient,sweep,sweep2] [--json PATH]
+        [--sweep-n 64] [--sweep-steps 400] [--only rollout,gradient,gradient2,sweep,sweep2] [--json PATH]
 
 Each part runs in its own child process (so ``peak_rss_mb`` is that part's own peak
 resident memory, and the two-device sweep can set XLA_FLAGS before jax starts).
@@ -22,6 +22,11 @@ Compile time is always reported apart from run time.
   W windows x 10^4 steps each, extrapolated from the measured run linearly in the step
   count (not measured); with a smaller ``--total-steps`` the 10^4 figure is extrapolated too. Also the
   gradient's finiteness (chaotic windows overflow, see reduced.py).
+* ``gradient2``: the same gradient with ``--xla_force_host_platform_device_count=2`` and the
+  windows split over the two host devices (``jax.shard_map`` over the window axis, ``lax.map``
+  inside; ``JAXSPH_SPD_SOLVE=batched``, i.e. the plain LAPACK Cholesky, nothing being batched
+  there). Measured 2026-12-20: 69.0 s against 90.5 s on one device (1.31x; forward 11.9 s
+  against 20.3 s, 1.7x), peak memory 1.76 GB against 0.67 GB.
 * ``sweep`` / ``sweep2``: per grid point, the vmapped batch (``sweep.batch_runner``, the
   code ``jaxsph sweep`` runs) against a Python loop over the same points calling the jitted
   per-point function (same function, same compile-once); ``sweep2`` repeats it with
@@ -41,7 +46,7 @@ import subprocess
 import sys
 import time
 
-PARTS = ("rollout", "gradient", "sweep", "sweep2")
+PARTS = ("rollout", "gradient", "gradient2", "sweep", "sweep2")
 
 
 def _time(fn, *a):
@@ -73,7 +78,7 @@ def bench_rollout(n, steps):
     return out
 
 
-def _grad_once(n, ensemble, steps_per_window, chunk, checkpoint_steps=True, mode="map"):
+def _grad_once(n, ensemble, steps_per_window, chunk, checkpoint_steps=True, mode="map", sharded=False):
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -92,14 +97,25 @@ def _grad_once(n, ensemble, steps_per_window, chunk, checkpoint_steps=True, mode
     fitted = ("alpha_s", "alpha_t", "alpha_r")
     theta0 = {k: getattr(p, k) for k in fitted}
 
-    def loss(theta):
+    def windows(theta, s_b):
         params = p._replace(**theta)
 
         def one(s):
             _, v = R.simulate_window_average(s, params, st, n_last)
             return jnp.mean(jnp.sum(v * v, axis=-1))
-        per_window = jax.vmap(one)(s_batch) if mode == "vmap" else jax.lax.map(one, s_batch)
-        return jnp.mean(per_window) * 1e6  # [mm^2/s^2]
+        return jax.vmap(one)(s_b) if mode == "vmap" else jax.lax.map(one, s_b)
+
+    nd = len(jax.devices()) if sharded else 1
+    if ensemble % nd:
+        raise SystemExit(f"--ensemble {ensemble} must be a multiple of the {nd} devices")
+    if nd > 1:  # each device runs its ensemble / nd windows (shard_map over the window axis)
+        from jax.sharding import Mesh, PartitionSpec as P
+
+        mesh = Mesh(np.array(jax.devices()), ("w",))
+        windows = jax.shard_map(windows, mesh=mesh, in_specs=(P(), P("w")), out_specs=P("w"))
+
+    def loss(theta):
+        return jnp.mean(windows(theta, s_batch)) * 1e6  # [mm^2/s^2]
 
     t0 = time.perf_counter()
     g = jax.jit(jax.grad(loss)).lower(theta0).compile()  # compiled once, timed apart
@@ -107,16 +123,17 @@ def _grad_once(n, ensemble, steps_per_window, chunk, checkpoint_steps=True, mode
     t_run, grads = _time(g, theta0)
     fwd = jax.jit(loss).lower(theta0).compile()
     t_fwd, _ = _time(fwd, theta0)
-    return dict(n=n, ensemble=ensemble, ensemble_mode=mode, steps_per_window=steps_per_window,
+    return dict(n=n, ensemble=ensemble, ensemble_mode=mode, sharded_over=nd, steps_per_window=steps_per_window,
                 steps_total=ensemble * steps_per_window, checkpoint_chunk=chunk,
                 checkpoint_steps=checkpoint_steps, compile_s=t_compile, grad_s=t_run,
                 forward_s=t_fwd, grad_over_forward=t_run / t_fwd,
-                grad_finite=bool(all(np.isfinite(np.asarray(x)).all() for x in grads.values())))
+                grad_finite=bool(all(np.isfinite(np.asarray(x)).all() for x in grads.values())),
+                grad={k: float(v) for k, v in grads.items()})
 
 
-def bench_gradient(n, ensemble, total_steps, chunk, mode, step_remat=True, target_each=10000):
+def bench_gradient(n, ensemble, total_steps, chunk, mode, step_remat=True, target_each=10000, sharded=False):
     per = max(1, total_steps // ensemble)
-    total = _grad_once(n, ensemble, per, chunk, checkpoint_steps=step_remat, mode=mode)
+    total = _grad_once(n, ensemble, per, chunk, checkpoint_steps=step_remat, mode=mode, sharded=sharded)
     # "each window 10^4 steps": the same computation with target_each / per times the steps
     # per window; the cost is linear in the step count, so extrapolate (not measured)
     each = dict(steps_per_window=target_each, extrapolated_from="measured",
@@ -178,8 +195,9 @@ def _child(part, a):
     nf, nh = (int(x) for x in a.grid.split("x"))
     if part == "rollout":
         out = bench_rollout(a.n, a.steps)
-    elif part == "gradient":
-        out = bench_gradient(a.n, a.ensemble, a.total_steps, a.chunk, a.ensemble_mode, not a.no_step_remat)
+    elif part in ("gradient", "gradient2"):
+        out = bench_gradient(a.n, a.ensemble, a.total_steps, a.chunk, a.ensemble_mode, not a.no_step_remat,
+                             sharded=(part == "gradient2"))
     else:
         out = bench_sweep(a.sweep_n, a.sweep_steps, nf, nh, sharded=(part == "sweep2"))
     out["peak_rss_mb"] = _peak_rss_mb()
@@ -217,8 +235,10 @@ def main():
         if part not in PARTS:
             raise SystemExit(f"--only: unknown part {part!r}; allowed: {', '.join(PARTS)}")
         env = dict(os.environ)
-        if part == "sweep2":
+        if part in ("sweep2", "gradient2"):
             env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+        if part == "gradient2":  # inside lax.map nothing is batched: the plain LAPACK Cholesky
+            env.setdefault("JAXSPH_SPD_SOLVE", "batched")
         argv = [sys.executable, __file__, "--child", part] + [x for x in sys.argv[1:] if x != "--child"]
         t0 = time.perf_counter()
         proc = subprocess.run(argv, env=env, capture_output=True, text=True)

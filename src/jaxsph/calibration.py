@@ -757,20 +757,6 @@ def radial_profiles(r, v, r_eval: dict, width):
     return jnp.concatenate(out)
 
 
-def window_sharding(n_windows, devices=None):
-    """NamedSharding of a window axis over the local devices, or None (one device, or
-    ``n_windows`` not a multiple of the device count: the windows then run on one device).
-
-    On a CPU with ``XLA_FLAGS=--xla_force_host_platform_device_count=K`` (``jaxsph --devices K``)
-    the K host devices run their windows at the same time, one core each.
-    """
-    devices = list(devices or jax.local_devices())
-    if len(devices) < 2 or n_windows % len(devices):
-        return None
-    mesh = jax.sharding.Mesh(np.array(devices), ("window",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("window"))
-
-
 class Forward:
     """Model observable of a campaign as a function of the fitted parameters.
 
@@ -803,7 +789,6 @@ class Forward:
                 states = [_window_starts(s0, sp, static, w["spinup_periods"], 1, 1) for s0 in states]
                 states = [jax.tree_util.tree_map(lambda a: a[0], s0) for s0 in states]
             self.starts = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states)
-        self.window_sharding = window_sharding(w["n_windows"])
         n_per = w["relax_periods"] + w["observe_periods"]
         fits_noise = any(s.name == "noise" for s in camp.specs)
         self.static = dataclasses.replace(static, n_steps=n_per * spp, record_every=spp // fpp,
@@ -849,10 +834,7 @@ class Forward:
 
         p = self.params(theta)
         run = lambda s: self.observe(reduced.simulate(s, p, self.static)[1])
-        starts = self.starts
-        if self.window_sharding is not None:  # each device runs its share of the windows
-            starts = jax.lax.with_sharding_constraint(starts, self.window_sharding)
-        return jax.vmap(run)(starts)
+        return jax.vmap(run)(self.starts)
 
     def predict(self, theta):
         return self.predict_windows(theta).mean(0)

@@ -44,7 +44,8 @@ def compilation_cache_dir():
     ``$XDG_CACHE_HOME/jaxsph/xla`` (``~/.cache/jaxsph/xla``). A ``JAX_COMPILATION_CACHE_DIR``
     the user set already is left to jax. Compilations over a second are stored (keyed by the
     program, jax version and flags), so a repeated command loads them: the bundled
-    calibration compiles its model for ~35 s on one core the first time and ~3 s after.
+    calibration compiles for 19 s on 2 cores the first time and 2 s after
+    (benchmarks/bench_main_job.py).
     """
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return None
