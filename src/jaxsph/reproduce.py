@@ -49,7 +49,11 @@ as not available, and partial figures say "not available yet" in the table row.
 
 ``--params SWEEP.toml`` replaces the reduced rollers' Table II values by the [params] of a
 ``jaxsph sweep`` config (effective inertia and drag factors, the wall-rotlet coupling
-``hydro``, kappa, ...), e.g. ``calibrate/sweep_rollers_hydro.toml``; the report names them.
+``hydro``, the heading alignment, kappa, ...); the report names them. If the config has a
+``[phases]`` table, the roller phases run at its (f, H0) instead of ``ROLLER_PHASES``:
+``--params calibrate/sweep_rollers_heading.toml`` (gas 10 Hz, flock 40 Hz, vortex 60 Hz, all
+50 Oe) is the stated setting at which the reduced rollers show the three phases (measured at
+the small scale: fig7's three criteria met, mean |phi_R| 0.099 / 0.178 / 0.990).
 
 Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 100 periods at 320
 steps per period,
