@@ -185,17 +185,24 @@ def test_rollers_phase_order_heading_4x4():
     * flocking at 40 Hz: 0.1 < |phi_R| < 0.4 (issue 5's band) with neighbours moving together
       (flock_order > 0.4);
     * vortex at 60 Hz: |phi_R| > 0.8 and flock_order > 0.8.
-    Measured, seeds 0-3 (seed 0 is the config's): |phi_R| = 0.098 / 0.097 / 0.087 / 0.079,
-    0.18 / 0.25 / 0.13 / 0.15, 0.96 / 0.99 / 0.84 / 0.89 at 10 / 40 / 60 Hz; flock_order 0 (no
-    pairs closer than 4 a), 0.62-0.66, 0.94-0.95. ~25 s on one core."""
+    The criteria apply to the mean over scene seeds 0 and 1 (two sweeps, one compilation): the
+    runs are chaotic, so another jax version or CPU moves a run as another seed would. Measured,
+    seeds 0-3: |phi_R| = 0.098 / 0.097 / 0.087 / 0.079, 0.18 / 0.25 / 0.13 / 0.15, 0.96 / 0.99 /
+    0.84 / 0.89 at 10 / 40 / 60 Hz; flock_order 0 (no pairs closer than 4 a), 0.62-0.66,
+    0.94-0.95. ~35 s on 2 cores."""
+    import dataclasses
+
     cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml"))
-    s0, base, st = S.build_model(cfg)
-    assert st.heading_alignment and cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
     S._RUNNERS.clear()
     before = S.TRACE_COUNT["batch"]
-    n_window = cfg.window_periods * cfg.steps_per_period // st.every
-    m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)  # as the CLI: one batch
-    assert S.TRACE_COUNT["batch"] - before == 1
+    runs = []
+    for seed in (0, 1):
+        s0, base, st = S.build_model(dataclasses.replace(cfg, seed=seed))
+        assert st.heading_alignment and cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
+        n_window = cfg.window_periods * cfg.steps_per_period // st.every
+        runs.append(S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window))  # as the CLI: one batch
+    assert S.TRACE_COUNT["batch"] - before == 1  # both seeds, one compilation
+    m = {k: np.mean([r[k] for r in runs], axis=0) for k in runs[0]}
     phi, flock, speed = m["phi_R"][:, 1], m["flock_order"][:, 1], m["speed"][:, 1]
     gas = phi[0] < 0.15 and speed[0] > 0.2e-3 and flock[0] < 0.3
     flocking = 0.1 < phi[2] < 0.4 and flock[2] > 0.4
