@@ -579,16 +579,27 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
         tr = run["traj"]
         idx = obs.stroboscopic_frames(tr.t, run["f"])
         h = idx[idx >= tr.t.size // 2]
+        want, word = expected[phase]
+        label = f"stroboscopic cos(theta), {phase} ({run['f']:g} Hz, {run['h0']:g} Oe): bands"
+        if h.size < 10:
+            # the recorded float32 clock drifts (summed t + dt: ~0.14 period after 32,000 steps),
+            # so once-per-period frames leave the field's zero crossing; an empty sample is not
+            # a uniform distribution
+            data[phase] = (tr.t[:0], np.zeros((0, 0)))
+            numbers[phase] = dict(bands=None, f=run["f"], frames=int(h.size))
+            rows.append(Row(label, word, f"not measurable: {h.size} frames of the second half at the field's zero "
+                            "crossing (|t f - k| < 0.02; the float32 clock drifts over long runs)", MODEL_REDUCED,
+                            "NOT met (not measurable)"))
+            continue
         c = np.asarray(obs.stroboscopic_cos_theta(tr.u[h]))
         nb, centres, dens = obs.count_bands(c)
         data[phase] = (tr.t[h], c)
         high = centres[dens > 2.0 / 2.0]  # bins above 2x the uniform density on [-1, 1]
         where = ", ".join(f"{x:+.2f}" for x in high[:6]) + (" ..." if high.size > 6 else "")
-        numbers[phase] = dict(bands=nb, f=run["f"], band_bins=high.tolist(), mean_cos=float(np.mean(c)))
-        want, word = expected[phase]
+        numbers[phase] = dict(bands=nb, f=run["f"], band_bins=high.tolist(), mean_cos=float(np.mean(c)),
+                              frames=int(h.size))
         ours = (f"{nb} band(s), dense bins at cos(theta) = {where}" if nb else "uniform (0 bands)")
-        rows.append(Row(f"stroboscopic cos(theta), {phase} ({run['f']:g} Hz, {run['h0']:g} Oe): bands",
-                        word, ours, MODEL_REDUCED,
+        rows.append(Row(label, word, ours + f" ({h.size} frames)", MODEL_REDUCED,
                         _verdict(run, nb == want, f"criterion: {want} band(s); band = bins of > 2x uniform density")))
     img = _plot_fig11(data, out_dir)
     return FigureResult("fig11", "Stroboscopic cos(theta) of the moments", rows, [img], numbers=numbers,
