@@ -1124,12 +1124,8 @@ def roller_heading_rate(r, vbar, params):
     untouched. Cost: one O(N^2) pass per step. Measured: see ``calibrate/sweep_rollers_heading.toml``.
     """
     a = params.radius
-    n = r.shape[0]
-    dx = r[None, :, 0] - r[:, None, 0]  # (i, j): r_j - r_i
-    dy = r[None, :, 1] - r[:, None, 1]
-    eye = jnp.eye(n, dtype=bool)
-    d2 = jnp.where(eye, 1.0, dx * dx + dy * dy)
-    w = jnp.where(eye | (d2 > (HEADING_RANGE * a) ** 2), 0.0, (4.0 * a * a / d2) ** 1.5)
+    pairs = _roller_pairs(r, HEADING_RANGE * a)  # dmask: i != j within the range
+    w = jnp.where(pairs.dmask, (2.0 * a * pairs.inv) ** 3, 0.0)
     speed = jnp.sqrt(jnp.sum(vbar * vbar, axis=-1) + 1e-18)  # floor 1 nm/s: finite derivative at rest
     e = vbar / speed[:, None]  # (0, 0) while vbar = 0: no turn
     toward_j = e[:, 0:1] * vbar[None, :, 1] - e[:, 1:2] * vbar[None, :, 0]  # (e_i x vbar_j) . z
