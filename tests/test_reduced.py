@@ -184,8 +184,10 @@ def test_spinner_spin_is_the_interval_mean_rotation():
 
 def test_spinner_contacts_hold_at_150_hz():
     """48 spinners (2e-5 emu: stiff contacts) at 150 Hz, 25 Oe for 100 periods: centres never come
-    closer than 0.9 of contact (2a). The former exponential-Euler step with a per-particle
-    implicit drag reached 0.67 of contact by period 40 and NaN in period 85 (seed 0)."""
+    closer than 0.8 of contact (2a). The former exponential-Euler step with a per-particle
+    implicit drag reached 0.67 of contact by period 40 and NaN in period 85 (seed 0). Measured
+    closest approach with the step-grid clock, seeds 0-5: 0.856-0.891 (0.888 for seed 0; the
+    summed float32 clock gave 0.916 for seed 0, the same to 1e-6 for seeds 1-5: a chaotic run)."""
     s0, p, st = R.spinners_scene(48, f=150.0, h0_oe=25.0, moment_emu=2e-5, n_periods=100, steps_per_period=40,
                                  record_every=5, seed=0)
     st = R.ReducedStatic(**{**st.__dict__, "n_sub": 16})  # required_n_sub at 50-150 Hz, 25 Oe
@@ -193,7 +195,7 @@ def test_spinner_contacts_hold_at_150_hz():
     r = np.asarray(tr.r)
     assert np.isfinite(r).all()
     d = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1) + np.eye(48) * 1e9
-    assert d.min() / (2 * float(p.radius)) > 0.9
+    assert d.min() / (2 * float(p.radius)) > 0.8
 
 
 def test_spinner_field_matrix_matches_the_pair_sum(x64):
@@ -643,3 +645,17 @@ def test_per_step_pair_pass_matches_magnetics(x64):
     vd, gd = jax.jit(jax.value_and_grad(dense))(p.alpha_t)
     assert float(vc) == pytest.approx(float(vd), rel=1e-12)
     assert float(gc) == pytest.approx(float(gd), rel=1e-9)
+
+
+def test_clock_stays_on_the_step_grid_over_long_runs():
+    """800 periods x 40 steps at 60 Hz in float32: every once-per-period frame lies at t f = k within
+    1e-3 period, so all 800 are stroboscopic frames. Summing t += dt in float32 had drifted the clock
+    by ~0.14 period after 32,000 steps, leaving no frame of the second half at the zero crossing."""
+    s0, p, st = R.rollers_scene(4, f=60.0, n_periods=800, steps_per_period=40, n_sub=1, record_every=40, seed=0)
+    assert s0.t.dtype == jnp.float32
+    _, tr = R.simulate_jit(s0, p, st)
+    t = np.asarray(tr.t, float)
+    k = np.arange(1, 801)
+    assert np.max(np.abs(t * 60.0 - k)) < 1e-3
+    from jaxsph import observables as obs
+    assert obs.stroboscopic_frames(t, 60.0).size == 800

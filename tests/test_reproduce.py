@@ -9,6 +9,7 @@ import pytest
 
 from jaxsph import cli
 from jaxsph import reproduce as RP
+from jaxsph.errors import ConfigError
 
 
 def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys):
@@ -88,6 +89,11 @@ def test_groups_cover_every_figure():
     assert "fig6" in RP.UNAVAILABLE  # the full-model vortex does not exist yet
     assert RP.resolve("Fig7") == ("fig7",)
     assert set(RP.resolve("spinners")) <= set(RP.AVAILABLE)
+    # a comma-separated list keeps its order and names each figure once
+    assert RP.resolve("fig11, Fig7,fig11") == ("fig11", "fig7")
+    assert RP.resolve("fig2,spinners") == ("fig2", "fig3")
+    with pytest.raises(ConfigError, match="fig99"):
+        RP.resolve("fig7,fig99")
 
 
 def _verdicts(out_dir, fig):

@@ -1452,9 +1452,20 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
         # recompute); everything else of the step is recomputed in its backward pass
         one_step = jax.checkpoint(one_step, policy=jax.checkpoint_policies.save_only_these_names(IMPLICIT_FACTOR))
 
-    def interval(state, _):
+    dt = static.step_size(params.f)
+    t0 = state0.t
+
+    def interval(state, i):
         start = state
-        state, _ = jax.lax.scan(lambda s, _: (one_step(s), None), state, None, length=every)
+
+        def advance(s, j):
+            # the clock is put on the step grid, t0 + k dt: summing t += dt in float32 drifted
+            # by ~0.14 field period over 32,000 steps, so once-per-period frames left the
+            # field's zero crossing (stroboscopic fig11)
+            k = (i * every + j + 1).astype(t0.dtype)
+            return one_step(s)._replace(t=t0 + k * dt), None
+
+        state, _ = jax.lax.scan(advance, state, jnp.arange(every))
         duration = state.t - start.t
         v = (state.r - start.r) / duration
         spin = (state.phi - start.phi) / duration if isinstance(state, SpinnerState) else None  # phi is unwrapped
@@ -1463,7 +1474,7 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
 
     if static.checkpoint:
         interval = jax.checkpoint(interval)
-    return jax.lax.scan(interval, state0, None, length=static.n_records)
+    return jax.lax.scan(interval, state0, jnp.arange(static.n_records))
 
 
 def window_average(traj: Trajectory, n_last: int):

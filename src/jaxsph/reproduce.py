@@ -154,14 +154,19 @@ class FigureResult:
 
 
 def resolve(figure: str) -> tuple:
-    """Figure or group name -> tuple of figure names (ConfigError if unknown)."""
-    name = figure.strip().lower()
-    if name in GROUPS:
-        return GROUPS[name]
-    if name in FIGURES:
-        return (name,)
-    raise ConfigError(f"figure: {figure!r} unknown; allowed: {', '.join(FIGURES)} or a group "
-                      f"({', '.join(GROUPS)})")
+    """Figure or group name, or a comma-separated list of them ("fig7,fig10,fig11") -> tuple of
+    figure names in the order given, each once (ConfigError if one is unknown)."""
+    out = []
+    for part in figure.split(","):
+        name = part.strip().lower()
+        if name in GROUPS:
+            out.extend(GROUPS[name])
+        elif name in FIGURES:
+            out.append(name)
+        else:
+            raise ConfigError(f"figure: {part.strip()!r} unknown; allowed: {', '.join(FIGURES)}, a group "
+                              f"({', '.join(GROUPS)}) or a comma-separated list of them")
+    return tuple(dict.fromkeys(out))
 
 
 # ============================================================================ runs
@@ -895,7 +900,7 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
         raise ConfigError(f"--scale: {scale!r} unknown; allowed: {', '.join(SCALES)}")
     if len(names) == 1 and names[0] in UNAVAILABLE:
         raise ConfigError(f"{names[0]}: not available yet: needs {UNAVAILABLE[names[0]]}")
-    out_dir = out_dir or os.path.join("reproduce_out", figure)
+    out_dir = out_dir or os.path.join("reproduce_out", figure.replace(",", "_"))
     os.makedirs(out_dir, exist_ok=True)
     roller_params = None
     if params is not None:
@@ -918,7 +923,8 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
 
 # ============================================================================ CLI
 def add_arguments(parser):
-    parser.add_argument("figure", help=f"figure ({', '.join(FIGURES)}) or group ({', '.join(GROUPS)})")
+    parser.add_argument("figure", help=f"figure ({', '.join(FIGURES)}), group ({', '.join(GROUPS)}) or a "
+                                       "comma-separated list (fig7,fig10,fig11)")
     parser.add_argument("--scale", default="small", help="small (default; minutes) or paper (paper's counts; hours)")
     parser.add_argument("--out", default=None, help="output directory (default: reproduce_out/FIGURE)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (initial positions and moments)")
