@@ -201,3 +201,18 @@ def test_neighbour_alignment_counts_only_close_pairs():
     r3 = jnp.asarray([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     v3 = jnp.asarray([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
     np.testing.assert_allclose(float(obs.neighbour_alignment(r3, v3, cutoff=1.5)), (0.0 + 1.0 + 0.0) / 3, atol=1e-6)
+
+
+def test_rotation_frequency_of_a_rigid_rotation_and_a_translation():
+    """A cloud turning rigidly at Omega = 2 pi x 0.42 rad/s about a point off the origin reads 0.42 Hz
+    (signed: -0.42 clockwise); the same cloud translating reads 0."""
+    rng = np.random.default_rng(3)
+    r = rng.normal(size=(2, 50, 2)) * 1e-3 + np.array([2e-3, -1e-3])
+    d = r - r.mean(axis=-2, keepdims=True)
+    om = 2 * np.pi * 0.42
+    v = om * np.stack([-d[..., 1], d[..., 0]], axis=-1)
+    got = np.asarray(obs.rotation_frequency(jnp.asarray(r), jnp.asarray(v)))
+    np.testing.assert_allclose(got, 0.42, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(obs.rotation_frequency(jnp.asarray(r), -jnp.asarray(v))), -0.42, rtol=1e-5)
+    trans = np.broadcast_to(np.array([3e-3, 1e-3]), r.shape)
+    assert np.all(np.abs(np.asarray(obs.rotation_frequency(jnp.asarray(r), jnp.asarray(trans)))) < 1e-6)

@@ -111,17 +111,50 @@ def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     assert len(v) == 3 and all(x.startswith("met") for x in v), v
 
 
+HEADING_TOML = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+
+
+@pytest.fixture(scope="module")
+def heading_220(tmp_path_factory):
+    """fig7, fig10, fig11 of the heading setting (calibrate/sweep_rollers_heading.toml: its [phases]
+    10, 40, 60 Hz at 50 Oe) with the paper's 220 rollers for 800 periods, seed 0 (~4 min on 2 cores)."""
+    from jaxsph import sweep
+
+    out = tmp_path_factory.mktemp("heading_220")
+    sc = RP.Scale(rollers_n=220, rollers_periods=800, spinners_n=48, spinners_periods=100)
+    runs = RP.Runs(sc, seed=0, roller_params=sweep.load_config(HEADING_TOML), params_source=HEADING_TOML)
+    return {f.name: f for f in (RP.fig7(runs, str(out)), RP.fig10(runs, str(out)), RP.fig11(runs, str(out)))}
+
+
 @pytest.mark.slow
-def test_fig7_gas_flock_vortex_with_heading_alignment_small(tmp_path):
-    """fig7 with --params calibrate/sweep_rollers_heading.toml (its [phases]: 10, 40, 60 Hz at
-    50 Oe): all three phi_R criteria met. Measured at this scale (48 rollers, 800 periods, seed 0):
-    mean |phi_R| = 0.099 / 0.178 / 0.990 (~3 min on one core)."""
-    cfg = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
-    RP.reproduce("fig7", "small", str(tmp_path), params=cfg)
-    v = _verdicts(tmp_path, "fig7")
-    assert len(v) == 3 and all(x.startswith("met") for x in v), v
-    text = (tmp_path / "report.md").read_text()
-    assert "heading alignment 1 / self-alignment 1" in text and "(10 Hz, 50 Oe)" in text
+def test_fig7_gas_flock_vortex_with_heading_alignment_220(heading_220):
+    """All three phi_R criteria met with 220 rollers. Measured (seed 0, 800 periods): mean |phi_R| =
+    0.077 / 0.118 / 0.952. With 48 rollers (`reproduce fig7 --params`, small scale) the gas reads
+    0.108-0.119 for seeds 0-3 (criterion < 0.1): independent random headings alone give
+    E|phi_R| = 1/sqrt(pi N) = 0.081 at N = 48 (0.038 at 220), so the small scale is too close to
+    its noise floor for the gas criterion; its flock (0.13-0.21) and vortex (0.81-0.91) are met."""
+    res = heading_220["fig7"]
+    assert all(r.verdict.startswith("met") for r in res.rows if r.verdict), [r.verdict for r in res.rows]
+    assert res.numbers["gas"]["abs_phi_R"] < 0.1 and res.numbers["vortex"]["abs_phi_R"] > 0.8
+
+
+@pytest.mark.slow
+def test_fig11_vortex_one_locked_band_220(heading_220):
+    """The vortex's stroboscopic cos(theta) is one band (measured: dense bins -0.85 ... -0.65, 400
+    frames, 86 % of the rollers phase-locked)."""
+    num = heading_220["fig11"].numbers["vortex"]
+    assert num["frames"] == 400 and num["bands"] == 1 and num["locked_fraction"] > 0.7, num
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="heading setting, 220 rollers, 800 periods, seed 0: the gas (10 Hz) and the "
+                   "flock (40 Hz) are one band at cos(theta) = -0.95 (-0.95, -0.85) like the vortex (paper: uniform, "
+                   "two bands). Every gas roller is phase-locked (a locked roller meets the zero crossing at a lag "
+                   "set by the torque balance whatever its heading or rolling sense); the flock's are not (0 % by "
+                   "the 0.1 criterion: mean cos(theta) -0.64, a tail but no second band)")
+def test_fig11_gas_uniform_and_flock_two_bands_220(heading_220):
+    num = heading_220["fig11"].numbers
+    assert num["gas"]["bands"] == 0 and num["flock"]["bands"] == 2, num
 
 
 @pytest.mark.slow
@@ -160,3 +193,14 @@ def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
     num = res["figures"]["fig4"]["numbers"]
     assert all(r["verdict"].startswith("met") for r in res["figures"]["fig4"]["rows"] if r["verdict"])
     assert 0.2 <= num["speed_over_w_a"] <= 0.4
+
+
+def test_phase_locked_separates_locked_from_drifting_rollers():
+    """fig11's lock diagnostic: a roller whose stroboscopic cos(theta) stays put (spread 0.02) is
+    locked; one whose cos(theta) drifts over [-1, 1] (a turn slower than the field) is not."""
+    rng = np.random.default_rng(0)
+    k = np.arange(200)[:, None]
+    locked = -0.9 + 0.02 * rng.normal(size=(200, 3))
+    drifting = np.cos(2 * np.pi * 0.013 * k + rng.uniform(0, 2 * np.pi, 2))
+    got = RP.phase_locked(np.concatenate([locked, drifting], axis=1))
+    assert got.tolist() == [True, True, True, False, False]

@@ -192,6 +192,16 @@ def slipping_factor(v_peak, f, radius):
     return v_peak / (2.0 * jnp.pi * f * radius)
 
 
+def rotation_frequency(r, v):
+    """Rate at which the colloids turn together about their centre of mass, (...,) [Hz]:
+    Omega / (2 pi) with Omega = sum_i (d_i x v_i).z / sum_i |d_i|^2 (their angular momentum over
+    their moment of inertia, equal masses), d_i = r_i - centre of mass; r (..., N, 2) [m], v [m/s].
+    Signed (positive counter-clockwise); a rigid rotation at Omega gives Omega / (2 pi)."""
+    d = r - centre_of_mass(r)[..., None, :]
+    lz = jnp.sum(d[..., 0] * v[..., 1] - d[..., 1] * v[..., 0], axis=-1)
+    return lz / (2 * jnp.pi * jnp.maximum(jnp.sum(d * d, axis=(-2, -1)), 1e-300))
+
+
 def vortex_eye(r):
     """Vortex-eye track (..., T, 2) [m]: the colloid centre of mass of every frame of r (..., T, N, 2)."""
     return centre_of_mass(r)

@@ -567,11 +567,15 @@ def fig10(runs: Runs, out_dir) -> FigureResult:
                                         "within 50 % of 0.22 Hz")),
             Row("peak power / median power", "pronounced peak", f"{prominent:.1f}", MODEL_REDUCED),
             Row("rms excursion of the eye", "oscillates about the trap centre", f"{1e3 * amp:.3f} mm", MODEL_REDUCED)]
+    # the eye of a lopsided cloud that turns as a whole goes round at the cloud's own rotation rate
+    spin = float(np.abs(np.mean(np.asarray(obs.rotation_frequency(tr.r[h], tr.v[h])))))
+    rows.append(Row("rotation rate of the cloud about its centre of mass, |Omega| / 2 pi (second half)",
+                    "~1.1 Hz at the profile's peak (derived: 5 mm/s / (2 pi 0.7 mm))", f"{spin:.3f} Hz", MODEL_REDUCED))
     img = _plot_fig10(tr.t, eye, freqs, power, fp, out_dir)
     return FigureResult("fig10", "Vortex-eye oscillation", rows, [img],
                         notes=[_describe(run), "Eye = centre of mass of the colloids, one sample per field period; "
                                "spectrum of the second half (Hann window, x and y powers summed)."],
-                        numbers=dict(f_peak=fp, resolution=res, prominence=prominent, rms=amp))
+                        numbers=dict(f_peak=fp, resolution=res, prominence=prominent, rms=amp, rotation_frequency=spin))
 
 
 def fig11(runs: Runs, out_dir) -> FigureResult:
@@ -587,13 +591,12 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
         want, word = expected[phase]
         label = f"stroboscopic cos(theta), {phase} ({run['f']:g} Hz, {run['h0']:g} Oe): bands"
         if h.size < 10:
-            # the recorded float32 clock drifts (summed t + dt: ~0.14 period after 32,000 steps),
-            # so once-per-period frames leave the field's zero crossing; an empty sample is not
-            # a uniform distribution
+            # too few frames at the field's zero crossing (a short run, or frames recorded off the
+            # period): an empty sample is no uniform distribution
             data[phase] = (tr.t[:0], np.zeros((0, 0)))
             numbers[phase] = dict(bands=None, f=run["f"], frames=int(h.size))
             rows.append(Row(label, word, f"not measurable: {h.size} frames of the second half at the field's zero "
-                            "crossing (|t f - k| < 0.02; the float32 clock drifts over long runs)", MODEL_REDUCED,
+                            "crossing (|t f - k| < 0.02)", MODEL_REDUCED,
                             "NOT met (not measurable)"))
             continue
         c = np.asarray(obs.stroboscopic_cos_theta(tr.u[h]))
@@ -606,10 +609,28 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
         ours = (f"{nb} band(s), dense bins at cos(theta) = {where}" if nb else "uniform (0 bands)")
         rows.append(Row(label, word, ours + f" ({h.size} frames)", MODEL_REDUCED,
                         _verdict(run, nb == want, f"criterion: {want} band(s); band = bins of > 2x uniform density")))
+        locked = float(np.mean(phase_locked(c)))
+        numbers[phase]["locked_fraction"] = locked
+        rows.append(Row(f"rollers phase-locked to the field, {phase} (std over periods of the stroboscopic "
+                        f"cos(theta) < {LOCK_STD})", "gas: not synchronised; vortex: synchronised",
+                        f"{100 * locked:.0f} %", MODEL_REDUCED))
     img = _plot_fig11(data, out_dir)
     return FigureResult("fig11", "Stroboscopic cos(theta) of the moments", rows, [img], numbers=numbers,
                         notes=["Sampled once per period at the field's zero crossing (t = k/f).",
+                               "A roller that follows the vertical field one turn per period meets its zero crossing "
+                               "with a lag fixed by the balance of magnetic and drag torque, whatever its heading or "
+                               "rolling sense, so phase-locked rollers make one band (the paper's uniform gas needs "
+                               "rollers that are not locked; its two-band flock, two lags).",
                                *(_describe(runs.rollers(p)) for p in runs.roller_phases)])
+
+
+LOCK_STD = 0.1  # per-roller spread of the stroboscopic cos(theta) below which it counts as phase-locked
+
+
+def phase_locked(c):
+    """(N,) bool: rollers whose stroboscopic cos(theta) c (frames, N) stays within LOCK_STD (std over
+    frames): they meet the field's zero crossing at the same phase of their turn every period."""
+    return np.std(np.asarray(c, float), axis=0) < LOCK_STD
 
 
 def _describe_roller(run) -> str:
