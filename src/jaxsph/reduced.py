@@ -1441,7 +1441,8 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
     (``jax.jit(simulate, static_argnums=2)``), differentiate with respect to ``params``
     (every leaf), vmap over params and/or states. One frame is recorded every
     ``static.record_every`` steps (default: only the end). With ``static.checkpoint`` each
-    record interval is rematerialised in reverse mode (memory ~ one interval).
+    record interval is rematerialised in reverse mode (memory ~ one interval). The clock after
+    step k is t0 + k dt (t0 = state0.t), exact to float rounding however long the run.
     """
     every = static.every
     if static.heading_alignment and state0.vbar is None:
