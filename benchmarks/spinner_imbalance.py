@@ -37,7 +37,8 @@ Measured (50 Hz, 25 Oe, 320 steps per period, squeeze film, periods 10-end; 2 sh
 (mean +0.11, std 0.28 across seeds); 1000 periods, seeds 0-3: +0.48 -0.11 +0.28 +0.10 (seed 0
 stays at 0.47-0.53 in every 100-period block from period 100 on: I freezes); 200 spinners,
 200 periods, seeds 0-7: +0.11 +0.16 +0.07 -0.24 +0.26 +0.07 -0.11 -0.13 (mean +0.02, std
-0.17). Touching pairs co-rotate: <s_i s_j> = 0.78-0.93 against 0.01-0.28 for random signs.
+0.17); 540 spinners (the paper's count), 100 periods, seeds 0 / 1: -0.066 / -0.180 (second half
+-0.049 / -0.177; 19 min each, two at once; results_spinner_imbalance_540_cpu.json). Touching pairs co-rotate: <s_i s_j> = 0.78-0.93 against 0.01-0.28 for random signs.
 Pair mode (16 starts, 60 periods): counter-rotating starts end 15 co-rotating, 1 separated;
 co-rotating starts 16 co-rotating (8 of them in the opposite sense to their start).
 Wall: 48 spinners ~20 s per 200 periods, 200 spinners 200-300 s per 200 periods.
