@@ -216,3 +216,14 @@ def test_rotation_frequency_of_a_rigid_rotation_and_a_translation():
     np.testing.assert_allclose(np.asarray(obs.rotation_frequency(jnp.asarray(r), -jnp.asarray(v))), -0.42, rtol=1e-5)
     trans = np.broadcast_to(np.array([3e-3, 1e-3]), r.shape)
     assert np.all(np.abs(np.asarray(obs.rotation_frequency(jnp.asarray(r), jnp.asarray(trans)))) < 1e-6)
+
+
+def test_phase_locked_separates_locked_from_drifting_rollers():
+    """fig11's lock diagnostic: a roller whose stroboscopic cos(theta) stays put (spread 0.02) is
+    locked; one whose cos(theta) drifts over [-1, 1] (a turn slower than the field) is not."""
+    rng = np.random.default_rng(0)
+    k = np.arange(200)[:, None]
+    locked = -0.9 + 0.02 * rng.normal(size=(200, 3))
+    drifting = np.cos(2 * np.pi * 0.013 * k + rng.uniform(0, 2 * np.pi, 2))
+    got = obs.phase_locked(np.concatenate([locked, drifting], axis=1))
+    assert got.tolist() == [True, True, True, False, False]

@@ -195,12 +195,18 @@ def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
     assert 0.2 <= num["speed_over_w_a"] <= 0.4
 
 
-def test_phase_locked_separates_locked_from_drifting_rollers():
-    """fig11's lock diagnostic: a roller whose stroboscopic cos(theta) stays put (spread 0.02) is
-    locked; one whose cos(theta) drifts over [-1, 1] (a turn slower than the field) is not."""
-    rng = np.random.default_rng(0)
-    k = np.arange(200)[:, None]
-    locked = -0.9 + 0.02 * rng.normal(size=(200, 3))
-    drifting = np.cos(2 * np.pi * 0.013 * k + rng.uniform(0, 2 * np.pi, 2))
-    got = RP.phase_locked(np.concatenate([locked, drifting], axis=1))
-    assert got.tolist() == [True, True, True, False, False]
+
+def test_fig10_fig11_tiny_heading_runs_report_every_strobe_frame(tmp_path):
+    """The fig10 and fig11 pipeline at a tiny size (8 rollers, 40 periods, heading setting): every
+    frame of the second half (20) is a stroboscopic frame of each phase, the lock fraction and the
+    cloud's rotation rate are reported, and the plots are written."""
+    from jaxsph import sweep
+
+    runs = RP.Runs(RP.Scale(rollers_n=8, rollers_periods=40, spinners_n=8, spinners_periods=10), seed=0,
+                   roller_params=sweep.load_config(HEADING_TOML), params_source=HEADING_TOML)
+    f10, f11 = RP.fig10(runs, str(tmp_path)), RP.fig11(runs, str(tmp_path))
+    assert math.isfinite(f10.numbers["rotation_frequency"]) and f10.numbers["rotation_frequency"] >= 0
+    for phase in ("gas", "flock", "vortex"):
+        num = f11.numbers[phase]
+        assert num["frames"] == 20 and num["bands"] is not None and 0.0 <= num["locked_fraction"] <= 1.0, num
+    assert (tmp_path / "fig10_eye_spectrum.png").exists() and (tmp_path / "fig11_cos_theta.png").exists()

@@ -242,6 +242,18 @@ def stroboscopic_frames(t, f, phase=0.0, tol=0.02):
     return np.flatnonzero(d < tol)
 
 
+LOCK_STD = 0.1  # spread (std over periods) of a stroboscopic cos(theta) below which a roller is phase-locked
+
+
+def phase_locked(c, max_std=LOCK_STD):
+    """(N,) bool: colloids whose stroboscopic cos(theta) c (frames, N) has a std over the frames
+    below ``max_std``: they meet the field's zero crossing at the same phase of their turn every
+    period (host side, numpy)."""
+    import numpy as np
+
+    return np.std(np.asarray(c, float), axis=0) < max_std
+
+
 def count_bands(values, n_bins=20, lo=-1.0, hi=1.0, factor=2.0):
     """Number of bands of a distribution on [lo, hi]: runs of adjacent histogram bins whose
     density exceeds ``factor`` x the uniform density (0 for a uniform distribution).

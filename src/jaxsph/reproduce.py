@@ -609,10 +609,10 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
         ours = (f"{nb} band(s), dense bins at cos(theta) = {where}" if nb else "uniform (0 bands)")
         rows.append(Row(label, word, ours + f" ({h.size} frames)", MODEL_REDUCED,
                         _verdict(run, nb == want, f"criterion: {want} band(s); band = bins of > 2x uniform density")))
-        locked = float(np.mean(phase_locked(c)))
+        locked = float(np.mean(obs.phase_locked(c)))
         numbers[phase]["locked_fraction"] = locked
         rows.append(Row(f"rollers phase-locked to the field, {phase} (std over periods of the stroboscopic "
-                        f"cos(theta) < {LOCK_STD})", "gas: not synchronised; vortex: synchronised",
+                        f"cos(theta) < {obs.LOCK_STD})", "gas: not synchronised; vortex: synchronised",
                         f"{100 * locked:.0f} %", MODEL_REDUCED))
     img = _plot_fig11(data, out_dir)
     return FigureResult("fig11", "Stroboscopic cos(theta) of the moments", rows, [img], numbers=numbers,
@@ -622,15 +622,6 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
                                "rolling sense, so phase-locked rollers make one band (the paper's uniform gas needs "
                                "rollers that are not locked; its two-band flock, two lags).",
                                *(_describe(runs.rollers(p)) for p in runs.roller_phases)])
-
-
-LOCK_STD = 0.1  # per-roller spread of the stroboscopic cos(theta) below which it counts as phase-locked
-
-
-def phase_locked(c):
-    """(N,) bool: rollers whose stroboscopic cos(theta) c (frames, N) stays within LOCK_STD (std over
-    frames): they meet the field's zero crossing at the same phase of their turn every period."""
-    return np.std(np.asarray(c, float), axis=0) < LOCK_STD
 
 
 def _describe_roller(run) -> str:
