@@ -198,14 +198,14 @@ def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
 
 def test_fig10_fig11_tiny_heading_runs_report_every_strobe_frame(tmp_path):
     """The fig10 and fig11 pipeline at a tiny size (8 rollers, 40 periods, heading setting): every
-    frame of the second half (20) is a stroboscopic frame of each phase, the lock fraction and the
-    cloud's rotation rate are reported, and the plots are written."""
+    frame of the second half (20) is a stroboscopic frame of each phase, the lock fraction is
+    reported, the vortex cloud turns (rotation rate 0.46 Hz measured), and the plots are written."""
     from jaxsph import sweep
 
     runs = RP.Runs(RP.Scale(rollers_n=8, rollers_periods=40, spinners_n=8, spinners_periods=10), seed=0,
                    roller_params=sweep.load_config(HEADING_TOML), params_source=HEADING_TOML)
     f10, f11 = RP.fig10(runs, str(tmp_path)), RP.fig11(runs, str(tmp_path))
-    assert math.isfinite(f10.numbers["rotation_frequency"]) and f10.numbers["rotation_frequency"] >= 0
+    assert 0.1 < f10.numbers["rotation_frequency"] < 5.0  # the 60 Hz cloud turns (measured 0.46 Hz)
     for phase in ("gas", "flock", "vortex"):
         num = f11.numbers[phase]
         assert num["frames"] == 20 and num["bands"] is not None and 0.0 <= num["locked_fraction"] <= 1.0, num
