@@ -1,0 +1,74 @@
+"""Summary of a full-model run of the paper's 3D roller scene (issue 5: "the 3D 40,000-particle
+scene runs at least 1 s of physical time on 2 cores; the wall time is reported").
+
+Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland kernel):
+
+    jaxsph run examples/roller_ensemble_wendland.toml --out ensemble_w.h5
+
+then summarise it (a partial ``ensemble_w.h5.partial`` of a run still going works too):
+
+    python benchmarks/roller_ensemble_run.py ensemble_w.h5 [--skip 1] [--out JSON] [--png PNG]
+
+Prints one JSON object (``benchmarks/_report.py``): the run (particles, dt, steps, periods done,
+wall time = finished - created), and ``jaxsph.ensemble.analyse_run``'s means after the first
+``--skip`` field periods and over the second half of the rest (phi_R, centre speed / (omega a),
+spin / omega, slipping factor, heights and lift, closest approach, stroboscopic cos(theta)),
+plus the per-snapshot series. ``--png`` plots phi_R, slip and the heights against t / T.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from _report import emit, machine  # benchmarks/_report.py (scripts run from benchmarks/)
+
+
+def plot(s: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = s["series"]["t_over_T"]
+    fig, ax = plt.subplots(3, 1, figsize=(6.4, 7.0), sharex=True)
+    ax[0].plot(x, s["series"]["phi_R"])
+    ax[0].set_ylabel("phi_R")
+    ax[1].plot(x, s["series"]["slip"], label="slip |V| / (|Omega| a)")
+    ax[1].plot(x, s["series"]["speed_over_wa"], label="|V| / (omega a)")
+    ax[1].legend(fontsize=8)
+    for key in ("height_mean", "height_min", "height_max"):
+        ax[2].plot(x, s["series"][key], label=key.replace("height_", ""))
+    ax[2].axhline(s["s_rest"], color="k", ls=":", lw=0.8, label="rest height")
+    ax[2].set_ylabel("(z - z_wall) / a")
+    ax[2].set_xlabel("t / field period")
+    ax[2].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("output", help="the run's FILE.h5 (or FILE.h5.partial while it runs)")
+    ap.add_argument("--skip", type=float, default=1.0, help="field periods of start-up left out of the means")
+    ap.add_argument("--out", default=None, help="write the JSON here too")
+    ap.add_argument("--png", default=None, help="plot the series here")
+    args = ap.parse_args(argv)
+    from jaxsph.ensemble import analyse_run
+    from jaxsph.errors import InputError
+
+    try:
+        s = analyse_run(args.output, skip_periods=args.skip)
+    except InputError as exc:
+        print(f"roller_ensemble_run: error: {exc}", file=sys.stderr)
+        return 2
+    s.update(benchmark="roller_ensemble_run", **machine(), load_average_1min_at_end=os.getloadavg()[0])
+    if args.png:
+        plot(s, args.png)
+    emit(s, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

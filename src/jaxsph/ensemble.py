@@ -1,0 +1,136 @@
+"""Analysis of a full-model roller-ensemble run: the `jaxsph run` output of
+``scenes.roller_cases.roller_ensemble`` (e.g. ``examples/roller_ensemble_wendland.toml``).
+
+    summary = analyse_run("ensemble.h5")       # a finished or a partial (``.partial``) output
+
+reads only the colloid series (``/colloids``, one row per snapshot) and the run attributes,
+rebuilds the scene from the stored config for the drive, the wall, the trap centre and the
+body-frame moments, and returns plain numbers and lists (JSON-ready). Units are the scene's
+(nondimensional: a = 1, rho0 = nu = 1; times also in field periods T = 1 / f).
+
+Per snapshot:
+  * ``phi_R``: rotational order about the trap centre (``observables.rotational_order``);
+  * ``speed_over_wa``: mean in-plane centre speed / (omega a), omega = 2 pi f the field's;
+  * ``spin_over_w``: mean in-plane angular velocity |Omega_par| / omega;
+  * ``slip``: mean |V_par| / mean |Omega_par| a (the slipping factor alpha_s of the ensemble);
+  * ``height``: mean, min and max (z - z_wall) / a of the centres (rest height ``s_rest``);
+  * ``min_gap``: closest centre distance (minimum image) / (2 a);
+  * ``cos_theta``: vertical component of every moment at the field's zero crossings
+    (snapshots at t f within 0.02 of an integer, ``observables.stroboscopic_frames``), with the
+    number of bands (``observables.count_bands``) and the phase-locked fraction.
+
+``wall_s``: finished - created of the output (None for a partial file; a resumed run counts
+the time it was stopped too).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import h5py
+import numpy as np
+
+from jaxsph.errors import InputError
+
+
+def read_tracks(path) -> dict:
+    """The colloid series and run attributes of a finished or partial output, rows written so
+    far only (``step >= 0``)."""
+    try:
+        f = h5py.File(path, "r", locking=False)
+    except (OSError, FileNotFoundError) as exc:
+        raise InputError(f"cannot open {path}: {' '.join(str(exc).split())}") from None
+    with f:
+        if "colloids" not in f or "step" not in f:
+            raise InputError(f"{path}: not a jaxsph output of a colloid scene (no /colloids or /step)")
+        step = f["step"][()]
+        k = int(np.sum(step >= 0))
+        if k < 2:
+            raise InputError(f"{path}: {k} snapshot(s) written; the analysis needs at least 2")
+        out = {name: np.asarray(f["colloids"][name][:k], np.float64) for name in f["colloids"]}
+        out["time"] = np.asarray(f["time"][:k], np.float64)
+        out["step"] = step[:k]
+        out["attrs"] = {a: (v.item() if isinstance(v, np.generic) else v) for a, v in f.attrs.items()}
+    return out
+
+
+def _scene(config_json: str):
+    from jaxsph.scenes import COLLOID_SCENES
+
+    cfg = json.loads(config_json)
+    kw = {k: v for k, v in cfg["scene"].items() if k != "name"}
+    return COLLOID_SCENES[cfg["scene"]["name"]](**kw)
+
+
+def _min_gap(R, box, radius):
+    d = R[:, None, :2] - R[None, :, :2]
+    d -= np.asarray(box[:2]) * np.round(d / np.asarray(box[:2]))
+    dist = np.sqrt(np.sum(d * d, -1) + (R[:, None, 2] - R[None, :, 2]) ** 2)
+    np.fill_diagonal(dist, np.inf)
+    return float(dist.min() / (2 * radius))
+
+
+def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
+    """Observables of a roller-ensemble output (module docstring); ``skip_periods``: the start-up
+    left out of the means (the ``late`` entries average the second half of what is left).
+    ``scene``: the built scene, if at hand (else rebuilt from the stored config)."""
+    from jaxsph import observables as obs
+    from jaxsph import rigid
+
+    d = read_tracks(path)
+    sc = scene if scene is not None else _scene(d["attrs"]["config_json"])
+    f = float(sc.ext.freq)
+    if not f > 0:
+        raise InputError(f"{path}: the scene's field frequency is {f}; this analysis needs an AC drive")
+    w, a = 2 * math.pi * f, float(np.asarray(sc.bodies.radius)[0])
+    z_wall = float(sc.ext.wall.z)
+    centre = np.asarray(sc.ext.centre, np.float64)[:2]
+    box = np.asarray(sc.static.box, np.float64)
+    R, V, om, q = d["R"], d["V"], d["omega"], d["orient"]
+    t = d["time"]
+    s_rest = float(np.mean(np.asarray(sc.state.colloids.R)[:, 2]) - z_wall) / a
+    v_par = np.linalg.norm(V[..., :2], axis=-1)
+    om_par = np.linalg.norm(om[..., :2], axis=-1)
+    phi = np.array([float(obs.rotational_order(R[k, :, :2], V[k, :, :2], centre)) for k in range(len(t))])
+    hz = (R[..., 2] - z_wall) / a
+    mb = np.asarray(sc.bodies.moment_body, np.float64)
+    mw = np.stack([np.einsum("nij,nj->ni", np.asarray(rigid.rotation(q[k], 3)), mb) for k in range(len(t))])
+    cz = mw[..., 2] / np.linalg.norm(mw, axis=-1)
+    strobe = np.asarray(obs.stroboscopic_frames(t, f))
+    gap = np.array([_min_gap(R[k], box, a) for k in range(len(t))])
+    series = dict(t=t.tolist(), t_over_T=(t * f).tolist(), phi_R=phi.tolist(),
+                  speed_over_wa=(v_par.mean(1) / (w * a)).tolist(), spin_over_w=(om_par.mean(1) / w).tolist(),
+                  slip=(v_par.mean(1) / np.maximum(om_par.mean(1) * a, 1e-30)).tolist(),
+                  height_mean=hz.mean(1).tolist(), height_min=hz.min(1).tolist(), height_max=hz.max(1).tolist(),
+                  min_gap=gap.tolist())
+    keep = t * f >= skip_periods
+    if keep.sum() < 2:
+        raise InputError(f"{path}: {keep.sum()} snapshot(s) after the first {skip_periods} period(s); run longer")
+    late = keep & (t >= 0.5 * (t[keep][0] + t[-1]))
+
+    def means(mask):
+        return dict(phi_R=float(phi[mask].mean()), abs_phi_R=float(np.abs(phi[mask]).mean()),
+                    speed_over_wa=float(v_par[mask].mean() / (w * a)), spin_over_w=float(om_par[mask].mean() / w),
+                    slip=float(v_par[mask].mean() / max(om_par[mask].mean() * a, 1e-30)),
+                    height_mean=float(hz[mask].mean()), lift_max=float(hz[mask].max() - s_rest),
+                    min_gap=float(gap[mask].min()))
+
+    strobe = strobe[keep[strobe]]
+    cs = cz[strobe]
+    strobe_stats = dict(frames=int(cs.shape[0]))
+    if cs.shape[0] >= 1:
+        strobe_stats.update(mean=float(cs.mean()), bands=int(obs.count_bands(cs.ravel())[0]))
+    if cs.shape[0] >= 2:  # the lock is a spread over periods
+        strobe_stats.update(locked_fraction=float(np.mean(np.asarray(obs.phase_locked(cs)))))
+    att = d["attrs"]
+    wall = None
+    if att.get("created") and att.get("finished"):
+        from datetime import datetime
+
+        wall = (datetime.fromisoformat(att["finished"]) - datetime.fromisoformat(att["created"])).total_seconds()
+    return dict(path=str(path), scene=att.get("scene"), n_colloids=int(R.shape[1]), n_particles=att.get("n_particles"),
+                dt=att.get("dt"), n_steps=att.get("n_steps"), steps_done=int(d["step"][-1]),
+                complete=bool(att.get("complete", False)), created=att.get("created"), finished=att.get("finished"), wall_s=wall,
+                freq=f, period=1.0 / f, periods_done=float(t[-1] * f), radius=a, s_rest=s_rest,
+                after_start=means(keep), late=means(late), stroboscopic=strobe_stats, series=series)
