@@ -68,6 +68,9 @@ def test_ensemble_analysis_matches_a_direct_computation(tiny_run):
     vp, op = np.linalg.norm(col["V"][-1, :, :2], axis=1), np.linalg.norm(col["omega"][-1, :, :2], axis=1)
     assert s["series"]["slip"][-1] == pytest.approx(vp.mean() / op.mean(), rel=1e-4)
     assert s["series"]["spin_over_w"][-1] == pytest.approx(op.mean() / w, rel=1e-4)
+    V3, O3 = col["V"][-1], col["omega"][-1]
+    along = np.sum(np.cross(O3, [0.0, 0.0, 1.0]) * V3) / np.sum(op ** 2)  # V . (Omega x z) / |Omega_par|^2, a = 1
+    assert s["series"]["slip_along"][-1] == pytest.approx(along, rel=1e-4, abs=1e-6)
     # the drive turns the rollers: after a period they spin at a sizeable fraction of omega
     assert s["late"]["spin_over_w"] > 0.05
     # stroboscopic cos(theta): the one zero crossing after the start-up is t f = 1 (snapshot 4)

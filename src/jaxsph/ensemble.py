@@ -12,7 +12,11 @@ Per snapshot:
   * ``phi_R``: rotational order about the trap centre (``observables.rotational_order``);
   * ``speed_over_wa``: mean in-plane centre speed / (omega a), omega = 2 pi f the field's;
   * ``spin_over_w``: mean in-plane angular velocity |Omega_par| / omega;
-  * ``slip``: mean |V_par| / mean |Omega_par| a (the slipping factor alpha_s of the ensemble);
+  * ``slip``: mean |V_par| / mean |Omega_par| a (every in-plane motion counts, also pushes by
+    the dipole, steric and trap forces), and ``slip_along``: sum V . (a Omega x z) / sum
+    a^2 |Omega_par|^2, the velocity along each roller's own no-slip rolling velocity (the
+    slipping factor alpha_s; negative if rollers move against their rolling);
+  * ``climbed``: fraction of rollers with the centre above 1.5 a (off the wall, on a neighbour);
   * ``height``: mean, min and max (z - z_wall) / a of the centres (rest height ``s_rest``);
   * ``min_gap``: closest centre distance (minimum image) / (2 a);
   * ``cos_theta``: vertical component of every moment at the field's zero crossings
@@ -32,6 +36,9 @@ import h5py
 import numpy as np
 
 from jaxsph.errors import InputError
+
+
+CLIMBED = 1.5  # centre height / a above which a roller is counted as off the wall (on a neighbour)
 
 
 def read_tracks(path) -> dict:
@@ -92,6 +99,8 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     s_rest = float(np.mean(np.asarray(sc.state.colloids.R)[:, 2]) - z_wall) / a
     v_par = np.linalg.norm(V[..., :2], axis=-1)
     om_par = np.linalg.norm(om[..., :2], axis=-1)
+    # velocity along the no-slip rolling velocity a Omega x z (= a (Omega_y, -Omega_x)): sign-aware
+    roll = V[..., 0] * om[..., 1] - V[..., 1] * om[..., 0]
     phi = np.array([float(obs.rotational_order(R[k, :, :2], V[k, :, :2], centre)) for k in range(len(t))])
     hz = (R[..., 2] - z_wall) / a
     mb = np.asarray(sc.bodies.moment_body, np.float64)
@@ -102,6 +111,8 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     series = dict(t=t.tolist(), t_over_T=(t * f).tolist(), phi_R=phi.tolist(),
                   speed_over_wa=(v_par.mean(1) / (w * a)).tolist(), spin_over_w=(om_par.mean(1) / w).tolist(),
                   slip=(v_par.mean(1) / np.maximum(om_par.mean(1) * a, 1e-30)).tolist(),
+                  slip_along=(roll.sum(1) / np.maximum(a * np.sum(om_par ** 2, 1), 1e-30)).tolist(),
+                  climbed=np.mean(hz > CLIMBED, 1).tolist(),
                   height_mean=hz.mean(1).tolist(), height_min=hz.min(1).tolist(), height_max=hz.max(1).tolist(),
                   min_gap=gap.tolist())
     keep = t * f >= skip_periods
@@ -113,6 +124,8 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
         return dict(phi_R=float(phi[mask].mean()), abs_phi_R=float(np.abs(phi[mask]).mean()),
                     speed_over_wa=float(v_par[mask].mean() / (w * a)), spin_over_w=float(om_par[mask].mean() / w),
                     slip=float(v_par[mask].mean() / max(om_par[mask].mean() * a, 1e-30)),
+                    slip_along=float(roll[mask].sum() / max(a * np.sum(om_par[mask] ** 2), 1e-30)),
+                    climbed=float(np.mean(hz[mask] > CLIMBED)),
                     height_mean=float(hz[mask].mean()), lift_max=float(hz[mask].max() - s_rest),
                     min_gap=float(gap[mask].min()))
 
