@@ -30,6 +30,35 @@ def test_wall_force_is_minus_gradient_of_energy_and_switches_on_at_contact():
         contact.make_wall(0.0, -1.0)
 
 
+def test_lid_contact_mirrors_the_wall_push_and_is_minus_gradient_of_energy():
+    """A lid at z_top pushes a centre s' below it down exactly as the bottom wall pushes a centre
+    s' above it up; far from both there is no force; the energy's gradient is the force."""
+    lid = contact.make_wall(0.5, 3.0, z_top=6.5, dtype=jnp.float32)
+    bottom = contact.make_wall(0.5, 3.0, dtype=jnp.float32)
+    a = jnp.asarray([1.0, 1.0, 1.0])
+    R = jnp.asarray([[0.0, 0.0, 5.4], [1.0, 2.0, 3.5], [3.0, 1.0, 1.6]])
+    F = contact.wall_forces(R, a, lid)
+    # centre 1.1 below the lid: minus the bottom push at 1.1 above the bottom (F at z = 1.6)
+    np.testing.assert_allclose(F[0, 2], -contact.wall_forces(R, a, bottom)[2, 2], rtol=1e-4)  # float32 gaps
+    assert abs(float(F[1, 2])) < 1e-6 * 3.0  # mid-slab: 3 a from both
+    np.testing.assert_allclose(F[2, 2], contact.wall_forces(R, a, bottom)[2, 2], rtol=1e-6)  # the lid is far
+    np.testing.assert_allclose(F, -jax.grad(contact.wall_energy)(R, a, lid), rtol=1e-5, atol=1e-7)
+    with pytest.raises(ConfigError, match="z_top"):
+        contact.make_wall(0.5, 3.0, z_top=0.2)
+
+
+def test_run_stops_naming_a_colloid_outside_the_wall_and_lid():
+    from jaxsph.driver import colloids_outside_walls
+
+    lid = contact.make_wall(0.5, 3.0, z_top=6.5)
+    R = np.array([[0.0, 0.0, 1.6], [1.0, 2.0, 3.5]])
+    assert colloids_outside_walls(R, lid) == "" and colloids_outside_walls(R, None) == ""
+    msg = colloids_outside_walls(np.array([[0.0, 0.0, 1.6], [1.0, 2.0, 7.0], [0.0, 0.0, 8.0]]), lid)
+    assert msg.startswith("colloid 1 (of 2 outside)") and "above the lid plane z_top = 6.5" in msg
+    msg = colloids_outside_walls(np.array([[0.0, 0.0, 0.4]]), contact.make_wall(0.5, 3.0))
+    assert "colloid 0" in msg and "below the wall plane z = 0.5" in msg
+
+
 def _gap_resistance_checks(wall, height, beyond, rtol, seed):
     """Checks every gap model must pass: symmetric (force per spin = torque per translation),
     dissipative (F.V + T.Omega <= 0), a spinning sphere is pushed along a Omega x n, and no

@@ -159,7 +159,11 @@ class Wall(NamedTuple):
     [m] (the unresolved film is thinner); lubrication: 1.0 on, 0.0 off; stokes: 1.0 for the
     'stokes' model (exact sphere-wall resistance difference), 0.0 for the leading-log 'film';
     friction, friction_height: the optional contact friction zeta and its reference height s_f [m]
-    (both None when off).
+    (both None when off). z_top: an optional lid plane above the wall [m] (None when off): a
+    colloid centre a height s' = z_top - z below it feels the same steep push f_c (a / s')^(p+1),
+    downward; the lid has no film or friction term. It keeps colloids that stack (dipole
+    attraction along a vertical field) from passing the top wall of a thin slab, whose SPH wall
+    particles alone do not stop a rigid body.
     """
 
     z: object
@@ -169,6 +173,7 @@ class Wall(NamedTuple):
     stokes: object = None
     friction: object = None  # zeta of the contact friction (module docstring, 3.); None = off
     friction_height: object = None  # s_f [m]: height where the friction's load factor is 1
+    z_top: object = None  # optional lid plane [m]: the same contact push, downward (no film, no friction)
 
 
 # the unresolved-gap models (module docstring): name -> (lubrication flag, stokes flag)
@@ -179,11 +184,11 @@ FILM_H_RES = 1.0  # default h_res / a of the 'film' model in the roller scenes: 
 
 
 def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=None, friction=0.0,
-              friction_height=None):
+              friction_height=None, z_top=None):
     """lubrication: False/'off', True/'film' or 'stokes' (``LUBRICATION_MODELS``); with 'stokes'
     pass the colloid radius so that h_res <= STOKES_GAP_MAX a can be checked. friction: zeta >= 0
     of the contact friction (0 = off, the default); with zeta > 0, friction_height s_f > 0 [m]
-    (module docstring, 3.)."""
+    (module docstring, 3.). z_top: the lid plane [m] (``Wall``), above z; None = no lid contact."""
     from jaxsph.errors import ConfigError
 
     def _number(x):
@@ -217,7 +222,10 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
     dtype = dtype or jnp.zeros(()).dtype
     f = lambda x: jnp.asarray(x, dtype)
     fr = (f(zeta), f(s_f)) if zeta > 0 else (None, None)  # off: no leaves, the graph of a wall without it
-    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), *fr)
+    if z_top is not None and not (isinstance(z_top, (int, float)) and math.isfinite(z_top) and z_top > z):
+        raise ConfigError(f"contact wall z_top = {z_top!r}: the lid plane must be a finite height above the "
+                          f"wall plane z = {z:g}")
+    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), *fr, None if z_top is None else f(z_top))
 
 
 # Exact Stokes resistance of a sphere moving parallel to a plane wall, at gap delta / a (the
@@ -380,7 +388,8 @@ def wall_gap_height(R, wall: Wall):
 
 
 def wall_forces(R, radius, wall: Wall, power: int = POWER):
-    """Normal contact force f_c (a / s)^(p+1) on each colloid, along +last axis, (nc, D) [N].
+    """Normal contact force f_c (a / s)^(p+1) on each colloid, along +last axis, (nc, D) [N]
+    (minus the lid's f_c (a / s')^(p+1) when ``wall.z_top`` is set).
 
     radius: (nc,) or scalar [m]. s is clipped at 1e-3 a from below so that a colloid that
     has tunnelled (s <= 0, which the time step is chosen to prevent) gives a huge finite
@@ -390,6 +399,9 @@ def wall_forces(R, radius, wall: Wall, power: int = POWER):
     a = jnp.broadcast_to(radius, s.shape)
     s = jnp.maximum(s, 1e-3 * a)
     fn = wall.f_contact * (a / s) ** (power + 1)
+    if wall.z_top is not None:  # the lid pushes down with the same law in its own gap
+        s_top = jnp.maximum(wall.z_top - R[:, -1], 1e-3 * a)
+        fn = fn - wall.f_contact * (a / s_top) ** (power + 1)
     return jnp.zeros_like(R).at[:, -1].set(fn)
 
 
@@ -397,7 +409,10 @@ def wall_energy(R, radius, wall: Wall, power: int = POWER):
     """Contact energy sum_i f_c a/p (a / s_i)^p [J] (its -gradient is ``wall_forces``)."""
     s = wall_gap_height(R, wall)
     a = jnp.broadcast_to(radius, s.shape)
-    return jnp.sum(wall.f_contact * a / power * (a / s) ** power)
+    e = jnp.sum(wall.f_contact * a / power * (a / s) ** power)
+    if wall.z_top is not None:
+        e = e + jnp.sum(wall.f_contact * a / power * (a / (wall.z_top - R[:, -1])) ** power)
+    return e
 
 
 def rest_height(radius, f_contact, load, power: int = POWER):

@@ -165,6 +165,10 @@ class _CoupledRun:
         if rho.min() < lo or rho.max() > hi:
             raise UnstableRunError(f"fluid density outside {self.static.density_bounds} x rho0 at step {step}; "
                                    "likely cause: dt too large or sound speed c0 too low", step)
+        outside = colloids_outside_walls(np.asarray(out.colloids.R), getattr(self.ext, "wall", None))
+        if outside:
+            raise UnstableRunError(f"at step {step} {outside}; the run is stopped rather than continued with a "
+                                   "colloid inside the wall particles", step)
         speed = float(np.max(np.asarray(vmax)))  # the fastest colloid at any step of the chunk
         if self.check_limits:
             lim = self.limits(out, speed)
@@ -187,6 +191,21 @@ class _CoupledRun:
             h.update(f"{name}:{arr.dtype}:{arr.shape}:".encode())
             h.update(np.ascontiguousarray(arr).tobytes())
         return h.hexdigest()
+
+
+def colloids_outside_walls(R, wall) -> str:
+    """'' if every colloid centre lies between the contact wall plane and its lid (when set),
+    else a message naming the first one outside and its height. R: (nc, D) centres [m]."""
+    if wall is None:
+        return ""
+    z = R[:, -1]
+    lo, hi = float(wall.z), (float(wall.z_top) if getattr(wall, "z_top", None) is not None else math.inf)
+    bad = np.flatnonzero((z <= lo) | (z >= hi))
+    if bad.size == 0:
+        return ""
+    i = int(bad[0])
+    where = f"below the wall plane z = {lo:.4g}" if z[i] <= lo else f"above the lid plane z_top = {hi:.4g}"
+    return f"colloid {i} (of {bad.size} outside) has its centre at z = {z[i]:.4g} m, {where}"
 
 
 def _max_colloid_speed(cs):

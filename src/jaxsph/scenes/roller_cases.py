@@ -96,7 +96,7 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
-                  h_res=0.0, with_colloids=True, wall_friction=0.0):
+                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False):
     dim = 3
     periodic = (True, True, False)
     if with_colloids:
@@ -133,7 +133,8 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     s_eq = contact.rest_height(radius, contact_ratio, 1.0)
     # the contact friction's load factor is 1 at the rest height (contact docstring, 3.)
     wall = contact.make_wall(pad, contact_ratio * weight, h_res=h_res_m, lubrication=model, radius=radius,
-                             dtype=dtype, friction=wall_friction, friction_height=s_eq)
+                             dtype=dtype, friction=wall_friction, friction_height=s_eq,
+                             z_top=pad + H if lid_contact else None)
     # rigid's confinement -2 kappa (R - centre) acts on all three components: centred at the rest
     # height it adds a weak vertical spring 2 kappa (vs the contact stiffness 25 f_c / a)
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis="z", steric=True, kappa=kappa,
@@ -219,7 +220,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                     density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 2.0,
                     g: float = 1.0, contact_ratio: float = 10.0, kappa: float = 1.0, dipole_ratio: float = 0.23,
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
-                    with_colloids: bool = True, wall_friction: float = 0.0, dtype: str = "float32"):
+                    with_colloids: bool = True, wall_friction: float = 0.0, lid_contact: bool = True,
+                    dtype: str = "float32"):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -232,6 +234,12 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
     the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
     wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off).
+    lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
+    pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
+    the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
+    (dipole attraction along the vertical field is ~7x the buoyant weight at contact), 18 of 220
+    were above 1.5 a after 5.5 periods, stacks reached the lid by period 4 and one roller passed
+    through the top wall particles to 6.5 a, where the neighbour list overflowed.
     """
     _, dt_ = _common(kernel, dtype, 3)
     _checks(radius_dx=radius_dx, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, g=g,
@@ -269,7 +277,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          cutoff=cutoff, dx=dx, H=n_height * dx, centres=centres, radius=a, moments=mom, rho0=rho0,
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
-                         wall_friction=wall_friction)
+                         wall_friction=wall_friction, lid_contact=lid_contact)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
