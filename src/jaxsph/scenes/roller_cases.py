@@ -237,7 +237,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
     pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
     the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
-    (dipole attraction along the vertical field is ~7x the buoyant weight at contact), 18 of 220
+    (the head-to-tail attraction of two aligned moments at contact is 7.1x the buoyant weight), 18 of 220
     were above 1.5 a after 5.5 periods, stacks reached the lid by period 4 and one roller passed
     through the top wall particles to 6.5 a, where the neighbour list overflowed.
     """
