@@ -195,3 +195,26 @@ def test_dipole_pair_unknown_option_is_one_line_error(capsys):
     assert main(["validate", "dipole_pair", "--set", "radius=3"]) == 2
     err = capsys.readouterr().err.strip()
     assert "radius" in err and "allowed" in err and "\n" not in err
+
+
+def test_pair_terms_use_the_minimum_image_in_a_periodic_box():
+    """Two moments on either side of a periodic boundary (x = 0.3 and L - 0.3 d, L = 10 d)
+    interact as the same pair 0.6 d apart in the open; along an open axis nothing wraps."""
+    import jax.numpy as jnp
+
+    from jaxsph import magnetics as M
+
+    d = 1.2e-4
+    m = jnp.asarray([[0.0, 0.0, 2e-8], [0.0, 0.0, 2e-8]])
+    L = 10 * d
+    wrapped = jnp.asarray([[0.3 * d, 0.0, 0.0], [L - 0.3 * d, 0.0, 0.0]])
+    open_pair = jnp.asarray([[0.3 * d, 0.0, 0.0], [-0.3 * d, 0.0, 0.0]])
+    period = jnp.asarray([L, L, 0.0])
+    for f in (lambda p, **k: M.dipole_forces(p, m, **k), lambda p, **k: M.steric_forces(p, 2e-8, d / 2, **k),
+              lambda p, **k: M.dipole_torques(p, jnp.asarray([[1e-8, 0.0, 2e-8], [0.0, 0.0, 2e-8]]),
+                                              jnp.zeros(3), **k)):
+        np.testing.assert_allclose(f(wrapped, period=period), f(open_pair), rtol=2e-4)  # float32 wrap rounding
+        assert float(jnp.max(jnp.abs(f(wrapped)))) < 1e-3 * float(jnp.max(jnp.abs(f(open_pair))))  # no wrap: far apart
+    # z is open: a pair 9.4 d apart along z stays 9.4 d apart
+    tall = jnp.asarray([[0.0, 0.0, 0.3 * d], [0.0, 0.0, 9.7 * d]])
+    np.testing.assert_allclose(M.dipole_forces(tall, m, period=period), M.dipole_forces(tall, m), rtol=1e-6)

@@ -43,16 +43,22 @@ _K = MU0 / (4.0 * jnp.pi)  # mu0 / (4 pi) [T m / A]
 
 
 # ----------------------------------------------------------------------------- pair geometry
-def pair_vectors(pos, cutoff=None):
+def pair_vectors(pos, cutoff=None, period=None):
     """All-pairs separation data.
 
     Returns (r, dist, inv, mask) with r[i, j] = pos[j] - pos[i] (N, N, D), dist and
     inv = 1/dist (N, N), mask (N, N) True for the pairs that interact (i != j and, if a
     cutoff [m] is given, dist < cutoff). Masked entries of dist/inv are 1 and of r are 0,
-    so nothing downstream (values or gradients) becomes NaN.
+    so nothing downstream (values or gradients) becomes NaN. period: optional (D,) lengths of
+    a periodic box [m], 0 along open axes: r is then the minimum-image separation (each pair
+    interacts with the nearest copy only; no lattice sum).
     """
     n = pos.shape[0]
     r = pos[None, :, :] - pos[:, None, :]
+    if period is not None:
+        L = jnp.asarray(period, r.dtype)
+        safe = jnp.where(L > 0, L, 1.0)
+        r = r - jnp.where(L > 0, safe * jnp.round(r / safe), 0.0)
     off_diag = ~jnp.eye(n, dtype=bool)
     # double where: replace the self-pair separation by a harmless unit vector *before* the
     # norm, so that d|r|/dr is never evaluated at r = 0.
@@ -67,9 +73,9 @@ def pair_vectors(pos, cutoff=None):
 
 
 # ----------------------------------------------------------------------------- dipoles
-def dipole_energy(pos, m, cutoff=None):
+def dipole_energy(pos, m, cutoff=None, period=None):
     """Total dipole-dipole energy sum_{i<j} U_ij [J] (all pairs, or within ``cutoff``)."""
-    r, _, inv, mask = pair_vectors(pos, cutoff)
+    r, _, inv, mask = pair_vectors(pos, cutoff, period)
     rhat = r * inv[..., None]
     mi_r = jnp.einsum("ijd,id->ij", rhat, m)
     mj_r = jnp.einsum("ijd,jd->ij", rhat, m)
@@ -78,9 +84,9 @@ def dipole_energy(pos, m, cutoff=None):
     return 0.5 * jnp.sum(jnp.where(mask, u, 0.0))
 
 
-def dipole_fields(pos, m, cutoff=None):
+def dipole_fields(pos, m, cutoff=None, period=None):
     """Field at each particle from all the others, B_j = sum_i B_i(r_j), (N, D) [T]."""
-    r, _, inv, mask = pair_vectors(pos, cutoff)
+    r, _, inv, mask = pair_vectors(pos, cutoff, period)
     rhat = r * inv[..., None]
     mi_r = jnp.einsum("ijd,id->ij", rhat, m)  # (m_i . rhat_ij)
     b = _K * inv[..., None] ** 3 * (3.0 * rhat * mi_r[..., None] - m[:, None, :])
@@ -88,9 +94,9 @@ def dipole_fields(pos, m, cutoff=None):
     return jnp.sum(b, axis=0)
 
 
-def dipole_forces(pos, m, cutoff=None):
+def dipole_forces(pos, m, cutoff=None, period=None):
     """Force on each particle from all the others, F_j = sum_i F_ij, (N, D) [N]."""
-    r, _, inv, mask = pair_vectors(pos, cutoff)
+    r, _, inv, mask = pair_vectors(pos, cutoff, period)
     rhat = r * inv[..., None]
     mi_r = jnp.einsum("ijd,id->ij", rhat, m)
     mj_r = jnp.einsum("ijd,jd->ij", rhat, m)
@@ -117,12 +123,12 @@ def magnetic_torques(m, b):
     return cross(m, b)
 
 
-def dipole_torques(pos, m, b_ext, cutoff=None):
+def dipole_torques(pos, m, b_ext, cutoff=None, period=None):
     """Torque on each moment from the external field plus the other dipoles.
 
     b_ext: (D,) or (N, D) external field [T]. Returns (N, 3) in 3D or (N,) in 2D [N m].
     """
-    b = dipole_fields(pos, m, cutoff) + b_ext
+    b = dipole_fields(pos, m, cutoff, period) + b_ext
     return magnetic_torques(m, b)
 
 
@@ -147,20 +153,20 @@ def steric_energy_scale(moment, radius):
     return MU0 * moment**2 / (16.0 * jnp.pi * d**3)
 
 
-def steric_energy(pos, moment, radius, power=24):
+def steric_energy(pos, moment, radius, power=24, period=None):
     """Total steric energy sum_{i<j} mu0 m^2/(16 pi d^3) (d/r)^power [J], d = 2 radius.
 
     moment: magnitude |m| [A m^2] (scalar), radius [m] (scalar).
     """
-    _, _, inv, mask = pair_vectors(pos)
+    _, _, inv, mask = pair_vectors(pos, period=period)
     d = 2.0 * radius
     u = steric_energy_scale(moment, radius) * (d * inv) ** power
     return 0.5 * jnp.sum(jnp.where(mask, u, 0.0))
 
 
-def steric_forces(pos, moment, radius, power=24):
+def steric_forces(pos, moment, radius, power=24, period=None):
     """Steric force on each particle, -grad of ``steric_energy`` in closed form, (N, D) [N]."""
-    r, _, inv, mask = pair_vectors(pos)
+    r, _, inv, mask = pair_vectors(pos, period=period)
     d = 2.0 * radius
     u = steric_energy_scale(moment, radius) * (d * inv) ** power
     # F_on_j = -dU/dr_j = power * U / |r| * rhat  (pushes j away from i)

@@ -127,6 +127,8 @@ class External(NamedTuple):
     wall: object = None  # optional contact.Wall: frictionless contact with a bottom wall (rollers)
     force: object = None  # optional (D,) constant extra force on every colloid [N] (2D: N/m), e.g. the
     #                       buoyant weight in a periodic box (``scenes.colloid_cases.sedimentation``)
+    period: object = None  # optional (D,) periodic box lengths [m] (0 along open axes) for the colloid
+    #                        pair terms (dipole, steric): minimum image; None = open (all-pairs as placed)
 
 
 class CoupledState(NamedTuple):
@@ -229,11 +231,12 @@ def external_forces(col: Colloids, bodies: Bodies, ext: External, params: Params
     b_ext = magnetics.ac_field(t, ext.b0, ext.freq, ext.axis)
     force = bodies.mass[:, None] * params.body_force
     if nc > 1:
-        force = force + magnetics.dipole_forces(col.R, m)
+        force = force + magnetics.dipole_forces(col.R, m, period=ext.period)
         mom = jnp.linalg.norm(bodies.moment_body, axis=-1)
         # steric scale from the largest moment / mean radius (the paper's identical colloids)
-        force = force + ext.steric * magnetics.steric_forces(col.R, jnp.max(mom), jnp.mean(bodies.radius))
-        torque = magnetics.dipole_torques(col.R, m, b_ext)
+        force = force + ext.steric * magnetics.steric_forces(col.R, jnp.max(mom), jnp.mean(bodies.radius),
+                                                             period=ext.period)
+        torque = magnetics.dipole_torques(col.R, m, b_ext, period=ext.period)
     else:
         torque = magnetics.magnetic_torques(m, jnp.broadcast_to(b_ext, m.shape))
     force = force - 2.0 * ext.kappa * (col.R - ext.centre)

@@ -96,7 +96,7 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
-                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False):
+                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False):
     dim = 3
     periodic = (True, True, False)
     if with_colloids:
@@ -139,6 +139,8 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     # height it adds a weak vertical spring 2 kappa (vs the contact stiffness 25 f_c / a)
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis="z", steric=True, kappa=kappa,
                               centre=[box[0] / 2, box[1] / 2, pad + s_eq], dtype=dtype)._replace(wall=wall)
+    if periodic_pairs:  # dipole and steric pairs across the periodic sides (minimum image)
+        ext = ext._replace(period=jnp.asarray([box[0], box[1], 0.0], dtype))
     return rigid.ColloidScene(rigid.CoupledState(make_state(P), col), params, static, bodies, ext)
 
 
@@ -240,6 +242,10 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     (the head-to-tail attraction of two aligned moments at contact is 7.1x the buoyant weight), 18 of 220
     were above 1.5 a after 5.5 periods, stacks reached the lid by period 4 and one roller passed
     through the top wall particles to 6.5 a, where the neighbour list overflowed.
+    The colloid pair forces (dipole, steric) use the minimum image across the periodic sides
+    (``rigid.External.period``): without it two rollers on either side of the boundary did not
+    see each other, overlapped, and when one wrapped the steric force jumped to 4e9 (step 3455
+    of the second run, NaN at the next).
     """
     _, dt_ = _common(kernel, dtype, 3)
     _checks(radius_dx=radius_dx, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, g=g,
@@ -277,7 +283,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          cutoff=cutoff, dx=dx, H=n_height * dx, centres=centres, radius=a, moments=mom, rho0=rho0,
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
-                         wall_friction=wall_friction, lid_contact=lid_contact)
+                         wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
