@@ -201,6 +201,7 @@ def colloid_box(*, dim: int = 2, n: int = 40, L: float = 1.0, radius: float = 0.
     mvec = np.zeros(dim)
     mvec[names[moment_axis]] = moment
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis=field_axis, steric=steric, dtype=dt_)
+    ext = ext._replace(period=jnp.asarray(box, dt_))  # the pair terms see the nearest periodic copy
     c0 = c0 or 10.0 * U
     omega0 = None
     return _finish("colloid_box", dim, fluid, v, np.zeros((0, dim)), np.zeros((0, dim)), centres, radii, members,
