@@ -71,11 +71,11 @@ def _scene(config_json: str):
 
 
 def _min_gap(R, box, radius):
-    d = R[:, None, :2] - R[None, :, :2]
-    d -= np.asarray(box[:2]) * np.round(d / np.asarray(box[:2]))
-    dist = np.sqrt(np.sum(d * d, -1) + (R[:, None, 2] - R[None, :, 2]) ** 2)
-    np.fill_diagonal(dist, np.inf)
-    return float(dist.min() / (2 * radius))
+    """Closest centre distance / (2 a), minimum image across the periodic x and y sides."""
+    from jaxsph.magnetics import pair_vectors
+
+    _, dist, _, mask = pair_vectors(R, period=[box[0], box[1], 0.0])
+    return float(np.min(np.where(np.asarray(mask), np.asarray(dist), np.inf)) / (2 * radius))
 
 
 def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
