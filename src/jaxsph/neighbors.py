@@ -1,27 +1,46 @@
-"""Neighbour lists from jax-md (``jax_md.partition``) with a Verlet skin.
+"""Neighbour lists with a Verlet skin: jax-md's ``partition`` list, rebuilt by a faster cell search.
 
-The list is built for radius ``cutoff + skin``; jax-md only rebuilds it when some particle
-has moved more than skin / 2 since the last build, so most steps reuse it. Inside a jitted
-scan the list is updated with ``nbrs.update(r)``; the overflow flag it raises when the fixed
-capacity is exceeded is checked on the host between chunks (see ``integrate.Simulator``),
-which then reallocates with more room and redoes the chunk.
+The list is built for radius ``cutoff + skin`` and only rebuilt when some particle has moved
+more than skin / 2 since the last build, so most steps reuse it. Inside a jitted scan the list
+is updated with ``nbrs.update(r)``; the overflow flag it raises when the fixed capacity is
+exceeded is checked on the host between chunks (see ``integrate.Simulator``), which then
+reallocates with more room and redoes the chunk.
+
+jax-md allocates the list (``partition.neighbor_list``, Dense format: an (N, K) index array
+padded with N) and does the brute-force search of small scenes. For scenes with a cell list
+the in-run rebuild is ours (``_CellSearch``), because jax-md's took half of the coupled step in
+the 40,768-particle roller scene (4.0 s a rebuild on 2 CPU cores, every ~11 steps). It differs
+from jax-md's in three ways, each measured on that scene (benchmarks/bench_neighbors.py):
+- cells of at least half the list radius and a 5 x 5 x 5 stencil, instead of cells of the
+  radius and a 3 x 3 x 3 one: 1,250 instead of 2,160 candidates a particle, since a small
+  cell's capacity pads less;
+- candidate coordinates gathered as whole cell rows of a structure-of-arrays table, not one by
+  one, and distances computed once (jax-md computes them twice);
+- particles visited in cell order, in blocks (``lax.map``), so the working set stays small.
+The neighbour sets are the same as jax-md's (tests/test_neighbors.py); only their order
+within a row differs, which changes sums by round-off. ``NeighborSettings(rebuild="jax-md")``
+switches back.
 
 All directions are treated as periodic by the search; scene builders pad non-periodic
 directions (behind the walls) by more than the cutoff so nothing interacts across them.
-We use jax-md's Dense format: an (N, K) index array padded with N.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
+import math
 import warnings
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax_md import partition, space
 
 from jaxsph.state import Static
+
+REBUILDS = ("jaxsph", "jax-md")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,6 +48,11 @@ class NeighborSettings:
     skin: float  # Verlet skin [m]; the list radius is cutoff + skin
     capacity_multiplier: float = 1.25
     use_cell_list: bool = True
+    rebuild: str = "jaxsph"  # in-run rebuild with a cell list: "jaxsph" (_CellSearch) or "jax-md"
+
+    def __post_init__(self):
+        if self.rebuild not in REBUILDS:
+            raise ValueError(f"NeighborSettings.rebuild = {self.rebuild!r}; allowed: {', '.join(REBUILDS)}")
 
 
 def default_settings(static: Static, *, skin_fraction: float = 0.25) -> NeighborSettings:
@@ -39,19 +63,39 @@ def default_settings(static: Static, *, skin_fraction: float = 0.25) -> Neighbor
     return NeighborSettings(skin=skin, use_cell_list=cells_ok)
 
 
-def make_neighbor_fn(static: Static, settings: NeighborSettings):
-    """A jax-md neighbour-list function (``allocate`` / ``update``) for this scene."""
-    box = jnp.asarray(static.box)
-    disp, _ = space.periodic(box)
-    return partition.neighbor_list(
-        disp,
-        box,
-        r_cutoff=static.cutoff,
-        dr_threshold=settings.skin,
-        capacity_multiplier=settings.capacity_multiplier,
-        disable_cell_list=not settings.use_cell_list,
-        format=partition.Dense,
-    )
+class NeighborFn:
+    """``allocate(r, extra_capacity)`` -> a jax-md ``NeighborList`` whose ``update`` rebuilds
+    with ``_CellSearch`` when the list uses cells and ``settings.rebuild == "jaxsph"``."""
+
+    def __init__(self, static: Static, settings: NeighborSettings):
+        self.box = np.asarray(static.box, dtype=float)
+        self.radius = float(static.cutoff + settings.skin)
+        self.skin = float(settings.skin)
+        self.settings = settings
+        self._searches: dict = {}
+        disp, _ = space.periodic(jnp.asarray(static.box))
+        self.jaxmd = partition.neighbor_list(
+            disp, jnp.asarray(static.box), r_cutoff=static.cutoff, dr_threshold=settings.skin,
+            capacity_multiplier=settings.capacity_multiplier,
+            disable_cell_list=not settings.use_cell_list, format=partition.Dense)
+
+    def allocate(self, r, extra_capacity: int = 0):
+        with _quiet_index_casts():
+            nbrs = self.jaxmd.allocate(r, extra_capacity=extra_capacity)
+        if nbrs.cell_list_fn is None or self.settings.rebuild != "jaxsph":
+            return nbrs
+        search = _CellSearch(self.box, self.radius, self.skin, np.asarray(r), width=nbrs.idx.shape[1],
+                             grow=1.0 + extra_capacity / max(nbrs.idx.shape[1] - extra_capacity, 1),
+                             multiplier=self.settings.capacity_multiplier)
+        # one search object per (capacity, width): the update function is a static field of the
+        # list, so reusing it keeps jit from retracing when a list of the same shape is reallocated
+        search = self._searches.setdefault((search.capacity, search.width), search)
+        return nbrs.set(update_fn=search.update)
+
+
+def make_neighbor_fn(static: Static, settings: NeighborSettings) -> NeighborFn:
+    """The neighbour-list function (``allocate``; lists carry ``update``) for this scene."""
+    return NeighborFn(static, settings)
 
 
 @contextlib.contextmanager
@@ -65,13 +109,102 @@ def _quiet_index_casts():
         yield
 
 
-def allocate(neighbor_fn, r, extra_capacity=0):
+def allocate(neighbor_fn: NeighborFn, r, extra_capacity=0):
     """A new list for positions r (host side), with ``extra_capacity`` spare slots per particle."""
-    with _quiet_index_casts():
-        return neighbor_fn.allocate(r, extra_capacity=extra_capacity)
+    return neighbor_fn.allocate(r, extra_capacity=extra_capacity)
 
 
 def update(nbrs, r):
     """Update inside a traced step; no gradient flows through the integer index array."""
     with _quiet_index_casts():
         return nbrs.update(jax.lax.stop_gradient(r))
+
+
+class _CellSearch:
+    """The Dense-list rebuild on a periodic cell grid (see the module docstring).
+
+    Cells have sides box / n with n = floor(2 box / radius) per axis, at least half the radius,
+    and a particle's candidates are the 5^dim cells around its own. jax-md only uses a cell list
+    when the box is at least 3 radii across, so every axis has n >= 6 and the stencil never
+    counts a cell twice. ``capacity`` particles fit in a cell: the fullest cell at allocation
+    times the multiplier (and ``grow`` after an overflow); a fuller cell, or a particle with
+    more than ``width`` neighbours, sets jax-md's overflow bits so the simulator reallocates
+    and redoes the chunk."""
+
+    BLOCK = 512  # particles per lax.map step
+
+    def __init__(self, box, radius, skin, r0, *, width, grow, multiplier):
+        self.n = np.floor(2.0 * box / radius).astype(int)
+        if np.any(self.n < 5):
+            raise ValueError(f"box {tuple(box)} too small for a cell search of radius {radius:.4g} "
+                             f"(needs at least 2.5 radii per side)")
+        dim = len(self.n)
+        self.offsets = np.array(list(itertools.product(range(-2, 3), repeat=dim)), np.int32)
+        self.strides = np.array([int(np.prod(self.n[a + 1:])) for a in range(dim)], np.int32)
+        self.box, self.radius, self.width = box, float(radius), int(width)
+        self.threshold_sq = (0.5 * skin) ** 2
+        fullest = int(np.bincount(self._cell_ids_np(r0), minlength=int(np.prod(self.n))).max())
+        self.capacity = int(math.ceil(fullest * multiplier * grow)) + 1
+
+    def _cell_ids_np(self, r):
+        q = np.minimum((np.mod(r, self.box) / (self.box / self.n)).astype(int), self.n - 1)
+        return q @ self.strides
+
+    def update(self, r, nbrs, **kwargs):
+        """jax-md's update contract: rebuild when a particle moved more than skin / 2."""
+        box = jnp.asarray(self.box, r.dtype)
+        d = r - nbrs.reference_position
+        d = d - box * jnp.round(d / box)
+        moved = jnp.max(jnp.sum(d * d, axis=-1)) > self.threshold_sq
+
+        def rebuild(nb):
+            idx, most, fullest = self.search(r)
+            err = nb.error.update(partition.PEC.NEIGHBOR_LIST_OVERFLOW, most > self.width)
+            err = err.update(partition.PEC.CELL_LIST_OVERFLOW, fullest > self.capacity)
+            return nb.set(idx=idx, reference_position=r, error=err)
+
+        return jax.lax.cond(moved, rebuild, lambda nb: nb, nbrs)
+
+    def search(self, r):
+        """(idx (N, width) padded with N, the most neighbours of a particle, the fullest cell)."""
+        N, dim = r.shape
+        cap, K, B = self.capacity, self.width, self.BLOCK
+        ncell = int(np.prod(self.n))
+        box = jnp.asarray(self.box, r.dtype)
+        n = jnp.asarray(self.n, jnp.int32)
+        rw = jnp.mod(r, box)
+        q = jnp.clip(jnp.floor(rw / (box / n)).astype(jnp.int32), 0, n - 1)
+        strides = jnp.asarray(self.strides)
+        cell = q @ strides
+        order = jnp.argsort(cell).astype(jnp.int32)
+        sorted_cells = cell[order]
+        ids = jnp.arange(ncell, dtype=jnp.int32)
+        start = jnp.searchsorted(sorted_cells, ids, side="left").astype(jnp.int32)
+        count = jnp.searchsorted(sorted_cells, ids, side="right").astype(jnp.int32) - start
+        k = jnp.arange(cap, dtype=jnp.int32)
+        members = jnp.where(k[None] < count[:, None], order[jnp.minimum(start[:, None] + k[None], N - 1)], N)
+        rpad = jnp.concatenate([rw, jnp.zeros((1, dim), r.dtype)])
+        coords = [rpad[:, a][members] for a in range(dim)]  # (ncell, cap) each
+        offsets = jnp.asarray(self.offsets)
+        n_blocks = -(-N // B)
+        visit = jnp.concatenate([order, jnp.full((n_blocks * B - N,), N, jnp.int32)]).reshape(n_blocks, B)
+        q_pad = jnp.concatenate([q, jnp.zeros((1, dim), jnp.int32)])
+        r2 = self.radius ** 2
+
+        def block(i):
+            near = jnp.mod(q_pad[i][:, None, :] + offsets[None], n) @ strides  # (B, stencil) cells
+            cand = members[near].reshape(B, -1)
+            d2 = 0.0
+            for a in range(dim):
+                da = coords[a][near].reshape(B, -1) - rpad[i, a][:, None]
+                da = da - box[a] * jnp.round(da / box[a])
+                d2 = d2 + da * da
+            hit = (d2 < r2) & (cand < N) & (cand != i[:, None])
+            slot = jnp.cumsum(hit, axis=1, dtype=jnp.int32)
+            target = jnp.where(hit, slot - 1, K)
+            rows = jnp.full((B, K), N, jnp.int32).at[jnp.arange(B)[:, None], target].set(cand, mode="drop")
+            return rows, slot[:, -1]
+
+        rows, counts = jax.lax.map(block, visit)
+        idx = jnp.full((N + 1, K), N, jnp.int32).at[visit.reshape(-1)].set(rows.reshape(-1, K))[:N]
+        return idx, jnp.max(counts), jnp.max(count)
