@@ -55,12 +55,19 @@ class NeighborSettings:
             raise ValueError(f"NeighborSettings.rebuild = {self.rebuild!r}; allowed: {', '.join(REBUILDS)}")
 
 
-def default_settings(static: Static, *, skin_fraction: float = 0.25) -> NeighborSettings:
-    """A skin of ``skin_fraction`` x cutoff; brute force when the box is too small for cells."""
-    skin = skin_fraction * static.cutoff
-    radius = static.cutoff + skin
-    cells_ok = all(L >= 3.0 * radius for L in static.box) and static.n > 2000
-    return NeighborSettings(skin=skin, use_cell_list=cells_ok)
+def default_settings(static: Static, *, skin_fraction: float | None = None) -> NeighborSettings:
+    """A skin of ``skin_fraction`` x cutoff; brute force when the box is too small for cells.
+
+    The default skin is 0.18 cutoff with a cell list and 0.25 without. A thinner skin means a
+    narrower list (a cheaper step) but more rebuilds; with our cell search a rebuild is cheap
+    enough that 0.18 is the better trade. In the 40,768-particle roller scene (2 CPU cores,
+    same process, 40 steps from the step-3140 checkpoint of the 1 s run) skin 0.18 gave
+    0.33 s a step against 0.42-0.45 s at 0.25 and 0.37 s at 0.12."""
+    radius0 = static.cutoff * 1.25
+    cells_ok = all(L >= 3.0 * radius0 for L in static.box) and static.n > 2000
+    if skin_fraction is None:
+        skin_fraction = 0.18 if cells_ok else 0.25
+    return NeighborSettings(skin=skin_fraction * static.cutoff, use_cell_list=cells_ok)
 
 
 class NeighborFn:
