@@ -4,7 +4,7 @@ Where the physics lives:
   kernels.py     SPH smoothing kernels (cubic, quintic, Wendland C2; 2D and 3D)
   fluid.py       WCSPH terms: Tait equation of state, continuity, pressure and viscous forces
   boundaries.py  no-slip wall particles (Adami, Hu & Adams 2012 generalized wall condition)
-  neighbors.py   jax-md neighbour lists with a Verlet skin; overflow detection
+  neighbors.py   jax-md neighbour lists with a Verlet skin, our cell-search rebuild; overflow
   integrate.py   one time step (kick-drift-kick) and lax.scan rollouts in chunks
   timestep.py    acoustic / viscous / body-force time-step limits
   state.py       pytrees: Particles, SimState, Params (differentiable) and Static (hashable)

@@ -53,6 +53,7 @@ def pair_vectors(pos, cutoff=None, period=None):
     a periodic box [m], 0 along open axes: r is then the minimum-image separation (each pair
     interacts with the nearest copy only; no lattice sum).
     """
+    pos = jnp.asarray(pos)  # a host float64 array becomes the default float dtype first
     n = pos.shape[0]
     r = pos[None, :, :] - pos[:, None, :]
     if period is not None:
