@@ -162,3 +162,46 @@ def test_resume_refuses_a_changed_colloid_setup(tmp_path, monkeypatch, capsys):
     with h5py.File(tmp_path / "o.h5.partial", "r") as f:  # the setup is in the output too
         assert "setup/bodies/mass" in f and "setup/external/b0" in f
         assert f["colloids/force"].attrs["units"] == "N/m" and f["colloids/orient"].attrs["units"] == "rad"
+
+
+def test_resume_with_force_dt_goes_past_an_in_run_limit(tmp_path, monkeypatch, capsys):
+    """A run stopped by an in-run limit (here made to fall below dt from step 30 on) resumes with
+    --force-dt: the checks stay off from the checkpoint, the output says from which step, and
+    the physics is that of the uninterrupted run (the checks do not touch the state)."""
+    import h5py
+
+    from jaxsph import driver
+
+    cfg = _cfg(tmp_path)
+    assert cli.main(["run", str(cfg), "--out", str(tmp_path / "ref.h5"), "--quiet"]) == 0
+    real = driver._CoupledRun.limits
+
+    def falling(self, state, speed=0.0):
+        lim = real(self, state, speed)
+        if int(state.sim.step) >= 30:
+            lim["contact_damping"] = 0.5 * self.dt
+        return lim
+
+    monkeypatch.setattr(driver._CoupledRun, "limits", falling)
+    out = str(tmp_path / "cut.h5")
+    assert cli.main(["run", str(cfg), "--out", out, "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "contact_damping limit fell" in err and len(err.strip().splitlines()) == 1
+    assert jio.read_checkpoint(tmp_path / "cut.ckpt.h5").step == 20
+    # without the flag the resumed run stops at the same place again
+    assert cli.main(["run", str(cfg), "--out", out, "--resume", "--quiet"]) == 3
+    capsys.readouterr()
+    assert cli.main(["run", str(cfg), "--out", out, "--resume", "--force-dt", "--quiet"]) == 0
+    with h5py.File(out) as f:
+        assert int(f.attrs["limits_unchecked_from_step"]) == 20
+    ref, cut = jio.read_output(tmp_path / "ref.h5"), jio.read_output(out)
+    assert list(cut["step"]) == list(ref["step"])
+    np.testing.assert_array_equal(cut["colloids"]["R"], ref["colloids"]["R"])
+    with h5py.File(tmp_path / "ref.h5") as f:
+        assert "limits_unchecked_from_step" not in f.attrs
+
+
+def test_force_dt_without_resume_is_refused(tmp_path, capsys):
+    assert cli.main(["run", str(_cfg(tmp_path)), "--out", str(tmp_path / "x.h5"), "--force-dt"]) == 2
+    err = capsys.readouterr().err
+    assert "--force-dt only goes with --resume" in err and len(err.strip().splitlines()) == 1

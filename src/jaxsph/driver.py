@@ -14,7 +14,8 @@ What a run does:
    checks the limits that move during a run (contact range with the fastest colloid speed of
    any step of the chunk, contact damping with the present gap) against dt; if dt exceeds
    one it stops as unstable (exit 3) asking for a smaller time.dt. A dt forced with
-   time.force_dt is not re-checked. (A scene with no field whose colloids start at rest has
+   time.force_dt is not re-checked, nor is a run resumed with ``--force-dt`` (from its checkpoint
+   on; the output's ``limits_unchecked_from_step`` says where). (A scene with no field whose colloids start at rest has
    no speed bound at t = 0, so its contact-range limit starts at inf; such a run may stop
    this way partway and say which dt to use.) Their output also holds the colloids' rigid
    state per snapshot (``/colloids/...``) and the bodies and the external drive once
@@ -70,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "checkpoint, FILE.xmf is the ParaView sidecar")
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted run from FILE.ckpt.h5")
+    parser.add_argument("--force-dt", action="store_true",
+                        help="with --resume: continue a coupled run that stopped because an in-run "
+                             "time-step limit (contact range / damping) fell below dt; those checks "
+                             "stay off from the checkpoint on, and the output records the step")
     parser.add_argument("--overwrite", action="store_true",
                         help="start afresh even if FILE.h5 or an unfinished FILE.h5.partial exists")
     parser.add_argument("--quiet", action="store_true", help="no progress bar or information lines")
@@ -81,9 +86,13 @@ def main(args) -> int:
     say = (lambda *a: None) if args.quiet else (lambda msg: print(msg, flush=True))
     if args.resume and args.overwrite:
         raise ConfigError("--resume and --overwrite exclude each other")
+    force_dt = getattr(args, "force_dt", False)
+    if force_dt and not args.resume:
+        raise ConfigError("--force-dt only goes with --resume; for a new run set time.force_dt = true "
+                          "with an explicit time.dt")
     with _sigterm_as_interrupt():
         if args.resume:
-            return _resume(cfg, paths, say=say, quiet=args.quiet)
+            return _resume(cfg, paths, say=say, quiet=args.quiet, force_dt=force_dt)
         _check_fresh_start(paths, overwrite=args.overwrite)
         return _fresh(cfg, paths, say=say, quiet=args.quiet)
 
@@ -301,7 +310,7 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
                  ckpt_step=0, quiet=quiet, say=say)
 
 
-def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
+def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_dt: bool = False) -> int:
     if not paths.checkpoint.exists():
         if paths.final.exists() and jio.is_complete(paths.final):
             _same_config(cfg, _stored_config(paths.final), where=str(paths.final))
@@ -348,6 +357,14 @@ def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
             raise InputError(f"cannot resume: the colloid bodies or external drive (field, wall, trap) of the "
                              f"scene differ from {paths.checkpoint}'s (the code changed since the run started?)")
         sim.check_limits = bool(ckpt.extra.get("check_limits", True))
+        if force_dt and sim.check_limits:
+            sim.check_limits = False
+            writer.record_forced_dt(ckpt.step)
+            say(f"--force-dt: the in-run contact-range and contact-damping checks are off from step "
+                f"{ckpt.step} on (recorded in the output as limits_unchecked_from_step)")
+    elif force_dt:
+        raise ConfigError(f"--force-dt: {cfg.source} is not a coupled colloid run; there are no in-run "
+                          "limit checks to switch off")
     _restore_bookkeeping(sim, ckpt.extra)
     nbrs = sim.allocate(state)
     return _loop(cfg, paths, sim, writer, state, nbrs, n_steps=ckpt.n_steps, dt=ckpt.dt,

@@ -369,6 +369,11 @@ class OutputWriter:
         self.next_row = k + 1
         return self.next_row
 
+    def record_forced_dt(self, step: int) -> None:
+        """Mark the output: the in-run time-step checks were switched off from ``step`` on."""
+        with h5py.File(self.paths.partial, "r+", locking=False) as f:
+            f.attrs["limits_unchecked_from_step"] = int(min(step, f.attrs.get("limits_unchecked_from_step", step)))
+
     def set_status(self, status: str) -> None:
         """Record why a run stopped (the file stays incomplete)."""
         try:
