@@ -12,8 +12,8 @@ the in-run rebuild is ours (``_CellSearch``), because jax-md's took half of the 
 the 40,768-particle roller scene (4.0 s a rebuild on 2 CPU cores, every ~11 steps). It differs
 from jax-md's in three ways, each measured on that scene (benchmarks/bench_neighbors.py):
 - cells of at least half the list radius and a 5 x 5 x 5 stencil, instead of cells of the
-  radius and a 3 x 3 x 3 one: 1,250 instead of 2,160 candidates a particle, since a small
-  cell's capacity pads less;
+  radius and a 3 x 3 x 3 one: 125 x 11 = 1,375 instead of 27 x 80 = 2,160 candidates a
+  particle, since a small cell's capacity pads less;
 - candidate coordinates gathered as whole cell rows of a structure-of-arrays table, not one by
   one, and distances computed once (jax-md computes them twice);
 - particles visited in cell order, in blocks (``lax.map``), so the working set stays small.
