@@ -63,7 +63,12 @@ def main(argv=None) -> int:
     except InputError as exc:
         print(f"roller_ensemble_run: error: {exc}", file=sys.stderr)
         return 2
-    s.update(benchmark="roller_ensemble_run", **machine(), load_average_1min_at_end=os.getloadavg()[0])
+    import h5py
+
+    with h5py.File(args.output, "r", locking=False) as f:  # a run resumed with --force-dt says where
+        unchecked = f.attrs.get("limits_unchecked_from_step")
+    s.update(benchmark="roller_ensemble_run", **machine(), load_average_1min_at_end=os.getloadavg()[0],
+             limits_unchecked_from_step=None if unchecked is None else int(unchecked))
     if args.png:
         plot(s, args.png)
     emit(s, args.out)
