@@ -181,3 +181,22 @@ def test_compilation_cache_dir_rules(tmp_path, monkeypatch):
     monkeypatch.setenv("JAXSPH_CACHE_DIR", str(tmp_path / "mine"))
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
     assert cli.compilation_cache_dir() is None
+
+
+def test_force_dt_on_a_fluid_run_is_refused_before_the_output_is_touched(tmp_path, capsys):
+    """--resume --force-dt of a run without colloids: one-line refusal (exit 2), and the partial
+    output keeps the status the failed run left (it is not reopened as "running")."""
+    cfg = write(tmp_path, **UNSTABLE)  # dies, keeps a checkpoint and the partial output
+    out = str(tmp_path / "o.h5")
+    assert run_cli(["run", str(cfg), "--out", out, "--quiet"]) == 3
+    capsys.readouterr()
+    partial = tmp_path / "o.h5.partial"
+    with h5py.File(partial, "r") as f:
+        before = (str(f.attrs["status"]), int(f["step"].shape[0]))
+    assert run_cli(["run", str(cfg), "--out", out, "--resume", "--force-dt", "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "--force-dt" in lines[0] and "not a coupled colloid run" in lines[0]
+    with h5py.File(partial, "r") as f:
+        assert (str(f.attrs["status"]), int(f["step"].shape[0])) == before
+        assert before[0].startswith("unstable")
+    assert (tmp_path / "o.ckpt.h5").exists()

@@ -350,21 +350,24 @@ def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_d
     say(_describe_scene(cfg, static, state))
     say(f"resuming from {paths.checkpoint} at step {ckpt.step} of {ckpt.n_steps} "
         f"(t = {float(jio.fluid_state(state).t):.6g} s, dt = {ckpt.dt:.6g} s)")
-    writer = jio.OutputWriter.reopen(paths, run_id=ckpt.run_id, n_snapshots=ckpt.n_snapshots)
+    # every refusal comes before the partial output is reopened, so that it keeps its status
     sim = _make_runner(scene, ckpt.dt)
+    switch_off = False
     if isinstance(sim, _CoupledRun):
         if ckpt.extra.get("colloid_setup_sha256") != sim.setup_fingerprint():
             raise InputError(f"cannot resume: the colloid bodies or external drive (field, wall, trap) of the "
                              f"scene differ from {paths.checkpoint}'s (the code changed since the run started?)")
         sim.check_limits = bool(ckpt.extra.get("check_limits", True))
-        if force_dt and sim.check_limits:
-            sim.check_limits = False
-            writer.record_forced_dt(ckpt.step)
-            say(f"--force-dt: the in-run contact-range and contact-damping checks are off from step "
-                f"{ckpt.step} on (recorded in the output as limits_unchecked_from_step)")
+        switch_off = force_dt and sim.check_limits
     elif force_dt:
         raise ConfigError(f"--force-dt: {cfg.source} is not a coupled colloid run; there are no in-run "
                           "limit checks to switch off")
+    writer = jio.OutputWriter.reopen(paths, run_id=ckpt.run_id, n_snapshots=ckpt.n_snapshots)
+    if switch_off:
+        sim.check_limits = False
+        writer.record_forced_dt(ckpt.step)
+        say(f"--force-dt: the in-run contact-range and contact-damping checks are off from step "
+            f"{ckpt.step} on (recorded in the output as limits_unchecked_from_step)")
     _restore_bookkeeping(sim, ckpt.extra)
     nbrs = sim.allocate(state)
     return _loop(cfg, paths, sim, writer, state, nbrs, n_steps=ckpt.n_steps, dt=ckpt.dt,
