@@ -1,13 +1,15 @@
 """Vertical force budget of the full-model lone roller, per field period (a physics measurement).
 
     python benchmarks/roller_vertical_force.py [--omega-tau 6] [--friction 0.94] [--n-radius 2]
-        [--periods 4] [--out FILE.json]
+        [--periods 4] [--box-z 3] [--out FILE.json]
 
 Runs ``scenes.roller_cases.single_roller(pair=True)`` (two rollers turned 180 deg about z, no
 belt flow) and prints, per period, the mean height s/a of roller 0, the mean vertical SPH
 hydrodynamic force on it over the buoyant weight W, the mean wall contact push over W, and the
-mean in-plane speed over w a. Behind the "sinks instead of lifting" finding in the
-``validation_rollers`` docstring.
+mean in-plane speed over w a; and, at the end of each period, the fluid under roller 0 (the
+region below its centre within one radius of its axis, outside the sphere): the number of fluid
+particles there and their mean density over rho0, against the start. Behind the "sinks instead
+of lifting" finding in the ``validation_rollers`` docstring.
 """
 
 from __future__ import annotations
@@ -31,31 +33,61 @@ def main():
     ap.add_argument("--friction", type=float, default=0.94)
     ap.add_argument("--n-radius", type=int, default=2)
     ap.add_argument("--periods", type=int, default=4)
+    ap.add_argument("--box-z", type=float, default=3.0, help="height of the lid above the bottom wall [a]")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
     from jaxsph.scenes import roller_cases
-    from jaxsph.validation_colloids import advance_recorded
+    from jaxsph import rigid
 
-    sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau)
+    sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
+                                    box_z=a.box_z)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]
     n = int(math.ceil(a.periods * period / dt))
     rec = lambda cs: (cs.sim.t, cs.colloids.R[0], cs.colloids.f_hydro[0], cs.colloids.V[0])
-    _, (t, R, Fh, V) = advance_recorded(sc, dt, n, rec, 500)
+    per_period = int(math.ceil(period / dt))
+    sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt, record=rec)
+    cs = sc.state
+    nbrs, parts, under, done = sim.allocate(cs), [], [_fluid_under(cs, sc.static)], 0
+    while done < n:  # period by period, so that the fluid under the roller can be looked at in between
+        k = min(per_period, n - done)
+        cs, nbrs, r = sim.advance(cs, nbrs, k)
+        parts.append([np.asarray(x, np.float64) for x in r])
+        under.append(_fluid_under(cs, sc.static))
+        done += k
+    t, R, Fh, V = (np.concatenate([p[i] for p in parts]) for i in range(4))
     weight = (8.9 - 1.0) * 4.0 / 3.0 * math.pi  # buoyant weight: a = rho0 = g = 1, density ratio 8.9
     z = float(sc.ext.wall.z)
     rows = []
-    for k in range(a.periods):
+    for k in range(min(a.periods, len(parts))):
         m = (t > k * period) & (t <= (k + 1) * period)
         s = R[m, 2] - z
         push = float(sc.ext.wall.f_contact) * float(np.mean((1.0 / s) ** 25))
         rows.append(dict(period=k + 1, height_over_a=float(s.mean()), f_hydro_z_over_W=float(Fh[m, 2].mean()) / weight,
                          contact_push_over_W=push / weight,
-                         speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0)))
+                         speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0),
+                         **under[k + 1]))
     _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, wall_friction=a.friction,
-                      n_radius=a.n_radius, steps=n, dt=dt, rows=rows, **_report.machine()), a.out)
+                      n_radius=a.n_radius, box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
+                      **_report.machine()), a.out)
+
+
+def _fluid_under(state, static):
+    """Fluid below roller 0's centre, within one radius (a = 1) of its vertical axis (minimum image
+    in x, y), outside the sphere: particle count and mean density over rho0 (= 1 in these units)."""
+    from jaxsph import state as S
+
+    P = state.sim.particles
+    r, rho = np.asarray(P.r, np.float64), np.asarray(P.rho, np.float64)
+    fluid = np.asarray(P.kind) == S.FLUID
+    c = np.asarray(state.colloids.R[0], np.float64)
+    box = np.asarray(static.box, np.float64)
+    d = r - c
+    d[:, :2] -= box[:2] * np.round(d[:, :2] / box[:2])
+    sel = fluid & (d[:, 2] < 0) & (np.hypot(d[:, 0], d[:, 1]) < 1.0) & (np.linalg.norm(d, axis=1) > 1.0)
+    return dict(fluid_under_count=int(sel.sum()), fluid_under_rho=float(rho[sel].mean()) if sel.any() else None)
 
 
 if __name__ == "__main__":
