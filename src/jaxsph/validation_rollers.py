@@ -92,8 +92,37 @@ part of the rising slip. What pushes it down is the SPH's vertical hydrodynamic 
 there without friction too: a = 2 dx, pair cell, w tau = 6 (rotational Reynolds number
 w a^2 / nu = 10), period-mean f_hydro_z over periods 2-4 = -1.07 / -1.66 / -1.35 W with no
 friction (height 1.066 / 1.056 / 1.058 a) and -1.81 / -2.59 / -2.59 W with zeta = 0.94 (1.057 /
-1.045 / 1.040 a), W the buoyant weight (``benchmarks/roller_vertical_force.py``). Whether that downward force is
-physical at this Reynolds number or an SPH artefact of the under-resolved gap was not settled. A lone roller per periodic cell drags the cell's
+1.045 / 1.040 a), W the buoyant weight (``benchmarks/roller_vertical_force.py``).
+
+**The downward force is mostly a resolution (and lid) artefact** (2026-12-21,
+``benchmarks/results_roller_vertical_force_cpu.json``). No friction, pair cell, w tau = 6, period
+means over periods 1-4, f_hydro_z / W (mean height / a; rest 1.096):
+
+| a / dx | lid | f_hydro_z / W, periods 1-4 | height, periods 1-4 |
+|---|---|---|---|
+| 2 | 3 a | -0.31, -1.07, -1.66, -1.34 | 1.079, 1.065, 1.055, 1.058 |
+| 3 | 3 a | +0.13, -0.06, -0.35, -0.56 | 1.099, 1.095, 1.084, 1.074 |
+| 4 | 3 a | +0.36, +0.47, +0.33, +0.21 | 1.096, 1.116, 1.113, 1.102 |
+| 2 | 5 a | -0.07, -0.52, -0.75, -0.65 | 1.082, 1.079, 1.072, 1.071 |
+
+At a = 4 dx the frictionless roller lifts (by up to 2 % of a), as the paper reports, where at
+2 dx it sinks by 4 %; the lid at 3 a above the wall makes about half of the downward force at
+2 dx. Not converged: at every resolution the force drifts downward over the periods while the
+cell's flow develops (4 periods are ~1/4 of the viscous time of the 3 a layer). The fluid
+under the roller (below its centre, within a of its axis) keeps its density (rho/rho0 1.000-1.008,
+4-10 particles at 2 dx), so the force is not a depleted gap. Read with friction (zeta = 0.94,
+5 periods), w tau = 6: V/(w a) = 0.376 at 3 dx with the lid at 3 a (table above), 0.280 at 4 dx
+(17,280 particles, 5,027 steps, 49 min on one core; mean heights 1.095, 1.094, 1.078, 1.066,
+1.055; lateral deviation 5.4 %), 0.289 at 3 dx with the lid at 5 a (11,340 particles, 22 min;
+1.099 .. 1.067; 4.9 %). At w tau = 4 the same two give 0.261 (4 dx; heights 1.096 .. 1.069; 5.9 %;
+61 min) and 0.273 (3 dx, lid 5 a; 1.099 .. 1.081; 6.0 %; 21 min). So V/(Omega a) over w tau = 4-6
+is 0.255-0.278 at 4 dx and 0.266-0.287 at 3 dx with the lid at 5 a: inside the paper's 0.25-0.3
+and nearly flat (+9 % and +8 % from 4 to 6, against +22 % at 3 dx with the lid at 3 a). Their
+lateral deviation, 4.9-6.0 %, is at or just above this case's 5 % straightness tolerance, and with
+the friction they still sink, by 1.5-4 % of a over 5 periods
+(``benchmarks/results_roller_slip_resolution_cpu.json``). zeta is still the value fixed for the
+3 dx, lid 3 a cell (``reproduce.FULL_ROLLER_SETTING``); these runs did not refit it.
+A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
 """
