@@ -38,7 +38,7 @@ def main():
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
     from jaxsph.scenes import roller_cases
-    from jaxsph import rigid
+    from jaxsph import contact, rigid
 
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
                                     box_z=a.box_z)
@@ -64,7 +64,7 @@ def main():
     for k in range(min(a.periods, len(parts))):
         m = (t > k * period) & (t <= (k + 1) * period)
         s = R[m, 2] - z
-        push = float(sc.ext.wall.f_contact) * float(np.mean((1.0 / s) ** 25))
+        push = float(sc.ext.wall.f_contact) * float(np.mean((1.0 / s) ** (contact.POWER + 1)))  # a = 1
         rows.append(dict(period=k + 1, height_over_a=float(s.mean()), f_hydro_z_over_W=float(Fh[m, 2].mean()) / weight,
                          contact_push_over_W=push / weight,
                          speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0),
