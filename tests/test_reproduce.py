@@ -182,11 +182,12 @@ def test_fig3_spinner_imbalance_small(tmp_path):
 
 @pytest.mark.slow
 def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
-    """~1 min. fig4 runs the full-model lone roller at reproduce.FULL_ROLLER_SETTING (contact
-    friction zeta = 0.94, set beforehand for a slip of 0.275; pair cell; w tau = 4). Measured at this
-    scale (2 spacings per radius, 3 periods, window periods 2-3): straight to 0.92 % over 4.97
-    radii, 1.056 turns per period, V/(w a) = 0.353 (0.309 at 3 spacings and 5 periods). The smooth
-    sphere gave 0.066 (2 periods). The bound 0.4 is this resolution's; the issue's 0.35 holds at 3 spacings."""
+    """~2 min. fig4 runs the full-model lone roller at reproduce.FULL_ROLLER_SETTING (contact
+    friction zeta = 0.94, set beforehand for a slip of 0.275; pair cell; lid 5 a above the wall;
+    w tau = 4). Measured at this scale (2 spacings per radius, 3 periods, window periods 2-3):
+    straight to 0.70 % over 4.74 radii, 1.058 turns per period, V/(w a) = 0.335 (0.273 at 3
+    spacings and 5 periods; with the lid at 3 a it was 0.353 here). The bound 0.4 is this
+    resolution's; the issue's 0.35 holds at 3 spacings."""
     RP.reproduce("fig4", "small", str(tmp_path))
     res = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "fig4_single_roller.png").is_file()

@@ -41,8 +41,8 @@ nondimensional drive (Lambda = m B0/(I w^2) = 2) chosen so that a lone roller
 rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where the moment
 only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
 (``contact`` docstring, 3.) whose zeta sets the slip, a pair turned 180 deg about z (no belt
-flow in the periodic cell) and w tau = 4; fig8b repeats it at w tau = 4, 5, 6 (``FIG8_OMEGA_TAUS``) for the
-slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
+flow in the periodic cell), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
+(``FIG8_DRIVES``: Lambda = 4 at w tau = 3, where 2 loses the field) for the slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
 as not available, and partial figures say "not available yet" in the table row.
@@ -58,7 +58,7 @@ the small scale: fig7's three criteria met, mean |phi_R| 0.099 / 0.178 / 0.990).
 Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 100 periods at 320
 steps per period,
 ~1-2 min on 2 cores for the reduced figures; the full-model roller at 2 spacings per radius
-over 3 periods, ~1-2 min a run, four runs for fig8) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
+over 3 periods, ~1-3 min a run, five runs for fig8) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
 2000 periods, the paper's counts; the full-model roller at 3 spacings per radius over 6
 periods; many hours on 2 cores: the reduced pair sums are O(N^2) per rotational sub-step). Each roller phase
 is simulated once per invocation and shared by the figures that use it.
@@ -86,15 +86,19 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # the full-model lone roller of fig4, fig8b and fig9a: a stated contact friction with the substrate
 # (contact docstring, 3.), whose zeta sets the slip (a calibration, not a prediction: a smooth sphere
 # gives 0.05-0.09), run as a pair turned 180 deg about z so that the periodic cell has no belt flow,
-# at w tau = 4 (the friction's extra rotational drag makes the default w tau = 3 lose the field:
-# 0.67 turns per period); fig8b repeats it at each FIG8_OMEGA_TAUS for alpha_s against frequency.
+# with the lid 5 a above the wall (at 3 a the lid's share of a downward SPH force sank the roller and
+# raised the slip with frequency: validation_rollers docstring), at w tau = 4 (the friction's extra
+# rotational drag makes the default w tau = 3 lose the field at Lambda = 2: 0.75 turns per period).
+# fig8b repeats it at each (w tau, Lambda) of FIG8_DRIVES for alpha_s against frequency over a 3x
+# span, as the paper's 20-60 Hz: Lambda = 2 except at w tau = 3, where Lambda = 4 keeps the field
+# (Lambda w tau = 12, as at w tau = 6; Lambda = 3 instead of 2 at w tau = 4 moved the slip by -4 %).
 # zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
 # solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
 # (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
 # 0.078 f_tt (the smooth lone roller's slip); the exact-resistance guess
 # (contact.friction_for_slip) would be 0.70.
-FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("pair", True), ("omega_tau", 4.0))
-FIG8_OMEGA_TAUS = (4.0, 5.0, 6.0)
+FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("pair", True), ("box_z", 5.0), ("omega_tau", 4.0), ("lam", 2.0))
+FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
 MODEL_REDUCED = "reduced (drag-equivalent, jaxsph.reduced)"
 
 
@@ -198,7 +202,7 @@ class Runs:
 
     def single_roller(self, setting=()) -> dict:
         """setting: (name, value) pairs of ``scenes.roller_cases.single_roller`` keywords replacing
-        its defaults (e.g. ``FULL_ROLLER_SETTING``, with another ``omega_tau`` for fig8b)."""
+        its defaults (e.g. ``FULL_ROLLER_SETTING``, with another ``omega_tau`` and ``lam`` for fig8b)."""
         key = ("single_roller", tuple(sorted(dict(setting).items())))
         if key not in self._cache:
             self._cache[key] = self._run_single_roller(dict(setting))
@@ -236,7 +240,7 @@ class Runs:
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
                     R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
-                    pair=bool(a["pair"]), unstable_at=None)
+                    pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]), unstable_at=None)
 
     def _roller_model(self, f, h0):
         """(state0, params, static) of a roller phase from the --params sweep config."""
@@ -509,14 +513,14 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
             ]
     base = dict(FULL_ROLLER_SETTING)
     curve = []
-    for wt in FIG8_OMEGA_TAUS:
-        sr = runs.single_roller(tuple({**base, "omega_tau": wt}.items()))
+    for wt, lam in FIG8_DRIVES:
+        sr = runs.single_roller(tuple({**base, "omega_tau": wt, "lam": lam}.items()))
         res = sr["res"]
         rolls = (0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
                  and res["direction_cos_vs_no_slip_rolling"] >= 0.9)
-        curve.append(dict(omega_tau=wt, speed_over_w_a=res["speed_over_w_a"], slip_factor=res["slip_factor"],
+        curve.append(dict(omega_tau=wt, lam=lam, speed_over_w_a=res["speed_over_w_a"], slip_factor=res["slip_factor"],
                           turns_per_period=res["turns_per_period"], rolls=rolls, run=sr))
-        rows.append(Row(f"slipping factor V/(omega a), lone roller, w tau = {wt:g} (Fig. 8b)", "0.25-0.3 (20-60 Hz)",
+        rows.append(Row(f"slipping factor V/(omega a), lone roller, w tau = {wt:g}, Lambda = {lam:g} (Fig. 8b)", "0.25-0.3 (20-60 Hz)",
                         f"{res['speed_over_w_a']:.3f} (V/(|Omega| a) = {res['slip_factor']:.3f}, "
                         f"{res['turns_per_period']:.2f} turns/period)", MODEL_FULL + ", contact friction",
                         _verdict(sr, rolls and 0.2 <= res["speed_over_w_a"] <= 0.35,
@@ -530,9 +534,11 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
     return FigureResult("fig8", "Vortex azimuthal velocity profile; slipping factor", rows, [img], notes=[
         _describe(run), "Profile: colloid azimuthal velocities about each frame's centre of mass, pooled over "
         "the second half, 0.1 mm bins; the paper's profile is of the fluid (PIV / SPH).",
-        _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING; the other w tau the same)",
-        "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 4-6 are 300-450 Hz for the "
-        "paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this lone roller over. "
+        _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING with the first of "
+        "FIG8_DRIVES; the other drives the same but for w tau and Lambda)",
+        "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 3-9 (a 3x span, as 20-60 Hz) "
+        "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
+        "lone roller over. "
         "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its "
         "dependence on the drive. " + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
@@ -633,6 +639,7 @@ def _describe_roller(run) -> str:
             + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting), " if run["wall_friction"] else
                "no contact friction, ")
             + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
+            + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run["box"], run["box"][2])
             + f"{run['n_steps']} steps of dt = {run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); "
             f"wall {run['wall']:.1f} s")
 

@@ -122,6 +122,26 @@ lateral deviation, 4.9-6.0 %, is at or just above this case's 5 % straightness t
 the friction they still sink, by 1.5-4 % of a over 5 periods
 (``benchmarks/results_roller_slip_resolution_cpu.json``). zeta is still the value fixed for the
 3 dx, lid 3 a cell (``reproduce.FULL_ROLLER_SETTING``); these runs did not refit it.
+
+**Over a 3x span of drive frequency** (2026-12-21, same file; 3 dx, lid 5 a, zeta = 0.94, pair,
+5 periods, window periods 2-5, ~22-24 min a run on one core):
+
+| w tau | Lambda | turns/period | lateral dev. | V/(w a) | V/(Omega a) | mean s/a per period, first .. last |
+|---|---|---|---|---|---|---|
+| 3 | 2 | 0.75 (loses the field) | 6.5 % | 0.171 | 0.227 | 1.098 .. 1.092 |
+| 3 | 4 | 0.98 | 2.4 % | **0.228** | 0.232 | 1.097 .. 1.096 |
+| 4 | 2 | 1.02 | 6.0 % | **0.273** | 0.266 | 1.099 .. 1.081 |
+| 4 | 3 | 1.02 | 5.3 % | 0.262 | 0.256 | 1.099 .. 1.080 |
+| 6 | 2 | 1.01 | 4.9 % | **0.289** | 0.287 | 1.099 .. 1.067 |
+| 9 | 2 | 0.99 | 2.2 % | **0.330** | 0.332 | 1.100, 1.084, 1.056, 1.038, 1.032 |
+
+At Lambda = 2 the roller keeps the field from w tau = 4 up (Lambda w tau >= 8) and loses it at 3;
+Lambda = 4 at w tau = 3 (Lambda w tau = 12, as at w tau = 6) keeps it. The drive strength moves the
+slip a little (Lambda 2 -> 3 at w tau = 4: -4 %). So over w tau = 3-9, the paper's 3x span (its
+20-60 Hz), V/(w a) runs 0.228 -> 0.330: inside 0.2-0.35 at every point, but rising by 1.45x where
+the paper's is flat at 0.25-0.3. The rise goes with the sinking: the faster the roller, the lower
+it sits (1.032 a at w tau = 9, a load factor (1.096/1.032)^25 = 4.5 on the friction), which is the
+resolution artefact above. ``reproduce.FIG8_DRIVES`` runs these four drives.
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
