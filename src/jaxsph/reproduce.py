@@ -825,6 +825,11 @@ def _plot_fig8(R, V, out_dir, curve=()):
         wt = [c["omega_tau"] for c in curve]
         bx.plot(wt, [c["speed_over_w_a"] for c in curve], "o-", label="ours: V/(w a), full model, contact friction")
         bx.plot(wt, [c["slip_factor"] for c in curve], "^:", label="ours: V/(|Omega| a)")
+        for c in curve:
+            bx.annotate(f"Lambda {c['lam']:g}", (c["omega_tau"], c["speed_over_w_a"]), textcoords="offset points",
+                        xytext=(0, 8), ha="center", fontsize=7)
+    for y in (0.2, 0.35):
+        bx.axhline(y, color="0.5", ls="--", lw=0.7)
     bx.axhspan(0.25, 0.3, color="0.85", label="paper: 0.25-0.3 (20-60 Hz)")
     bx.set_xlabel("w tau (nondimensional drive frequency)")
     bx.set_ylabel("slipping factor alpha_s")
