@@ -128,20 +128,27 @@ the friction they still sink, by 1.5-4 % of a over 5 periods
 
 | w tau | Lambda | turns/period | lateral dev. | V/(w a) | V/(Omega a) | mean s/a per period, first .. last |
 |---|---|---|---|---|---|---|
+| 2 | 6 | 0.17 (rocks) | 43 % | 0.076 | -- | 1.096 .. 1.104 |
 | 3 | 2 | 0.75 (loses the field) | 6.5 % | 0.171 | 0.227 | 1.098 .. 1.092 |
 | 3 | 4 | 0.98 | 2.4 % | **0.228** | 0.232 | 1.097 .. 1.096 |
 | 4 | 2 | 1.02 | 6.0 % | **0.273** | 0.266 | 1.099 .. 1.081 |
 | 4 | 3 | 1.02 | 5.3 % | 0.262 | 0.256 | 1.099 .. 1.080 |
+| 5 | 2 | 1.01 | 5.3 % | 0.280 | 0.276 | 1.099 .. 1.068 |
 | 6 | 2 | 1.01 | 4.9 % | **0.289** | 0.287 | 1.099 .. 1.067 |
 | 9 | 2 | 0.99 | 2.2 % | **0.330** | 0.332 | 1.100, 1.084, 1.056, 1.038, 1.032 |
 
 At Lambda = 2 the roller keeps the field from w tau = 4 up (Lambda w tau >= 8) and loses it at 3;
-Lambda = 4 at w tau = 3 (Lambda w tau = 12, as at w tau = 6) keeps it. The drive strength moves the
+Lambda = 4 at w tau = 3 (Lambda w tau = 12, as at w tau = 6) keeps it; at w tau = 2 even
+Lambda = 6 (Lambda w tau = 12) only rocks the moment, so w tau = 3 is this setting's low end. The drive strength moves the
 slip a little (Lambda 2 -> 3 at w tau = 4: -4 %). So over w tau = 3-9, the paper's 3x span (its
 20-60 Hz), V/(w a) runs 0.228 -> 0.330: inside 0.2-0.35 at every point, but rising by 1.45x where
 the paper's is flat at 0.25-0.3. The rise goes with the sinking: the faster the roller, the lower
-it sits (1.032 a at w tau = 9, a load factor (1.096/1.032)^25 = 4.5 on the friction), which is the
-resolution artefact above. ``reproduce.FIG8_DRIVES`` runs these four drives.
+it sits (1.032 a at w tau = 9, a load factor (1.096/1.032)^25 = 4.5 on the friction). At w tau = 9
+a finer sphere does not cure it: a = 4 dx (lid 3 a, 17,280 particles, 59 min) gives V/(w a) = 0.311,
+lateral deviation 4.1 %, and sinks as far (mean heights 1.095, 1.092, 1.062, 1.037, 1.028 a), so
+at this rotational Reynolds number (w a^2 / nu = 15) the downward force is not only the coarse
+resolution of the frictionless w tau = 6 runs above. ``reproduce.FIG8_DRIVES`` runs w tau = 3, 4,
+6 and 9.
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
