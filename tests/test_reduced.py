@@ -661,6 +661,32 @@ def test_lone_roller_stroboscopic_bands_match_the_pendulum(x64, lam, w_tau, n_ba
     assert (lock_m == 0.0) == (n_bands == 0) and (lock_r == 0.0) == (n_bands == 0), (lock_m, lock_r)
 
 
+def test_uncoupled_heading_flock_keeps_the_lone_rollers_states(x64):
+    """Without the dipole coupling between rollers, nothing else in the heading setting's flock
+    (trap, steric repulsion, heading noise, heading alignment and self-alignment, all turns about
+    the wall normal or in-plane forces) may change a moment's vertical dynamics: every roller
+    must lock into one of the lone roller's two 40 Hz / 50 Oe states, cos(theta) = -1.00 and
+    -0.35 at the zero crossing (test above; benchmarks/roller_flock_bands.py). A heading turn
+    that left the angular velocity behind, or a noise with a vertical part, would smear them."""
+    import dataclasses
+    import os
+
+    from jaxsph import sweep
+
+    toml = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+    n_periods = 160
+    cfg = dataclasses.replace(sweep.load_config(toml), n=16, n_periods=n_periods, f=(40.0,), H0=(50.0,))
+    s0, p, st = sweep.build_model(cfg, dtype=jnp.float64)
+    assert st.rotational_noise and st.heading_alignment and float(p.kappa) > 0  # the terms under test are on
+    st = dataclasses.replace(st, record_every=st.steps_per_period, dipole_cutoff=1e-3 * float(p.radius))
+    _, tr = R.simulate_jit(s0, p, st)
+    c = np.asarray(tr.u[:, :, 2])
+    assert np.all(np.isfinite(c))
+    bands, locked = _locked_bands(c)
+    assert locked == 1.0, locked
+    np.testing.assert_allclose(bands, [-1.0, -0.35], atol=0.051)
+
+
 def test_dipole_field_follows_the_moments_within_a_step(x64):
     """Two pinned rollers 2.5 a apart, no external field: their moments turn under each other's
     dipole field (pendulum rate sqrt(m B_dip/I) ~ 1.6e3 1/s). At the same sub-step h the

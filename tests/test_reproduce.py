@@ -162,7 +162,8 @@ def test_fig11_gas_uncorrelated_vortex_synchronised_220(heading_220):
                    "cos(theta) of the gas (30 Hz) and of the flock (40 Hz) is one band at -0.95 like the vortex's "
                    "(paper: uniform, two bands). The field holds unsynchronised moments near its last direction at "
                    "the zero crossing, so the gas crowds -1 (0 % locked); the lone roller's two 40 Hz states "
-                   "(-1.00, -0.35) are smeared by the neighbours into a tail over [-1, 0] (0 % locked)")
+                   "(-1.00, -0.35) are smeared by the rollers' dipole coupling into a tail over [-1, 0] (0 % locked; "
+                   "benchmarks/roller_flock_bands.py)")
 def test_fig11_gas_uniform_and_flock_two_bands_220(heading_220):
     num = heading_220["fig11"].numbers
     assert num["gas"]["bands"] == 0 and num["flock"]["bands"] == 2, num

@@ -158,8 +158,12 @@ Known limits (measured, see the report of issue 4)
   rolling band at 60 Hz (-0.50). Rolling senses are mirror images with the same cos(theta), so
   bands are states, not senses (tests/test_reduced.py::
   test_lone_roller_stroboscopic_bands_match_the_pendulum checks 30, 40 and 60 Hz against an RK4
-  of the pendulum). In the 220-roller ensemble the neighbours smear the 40 Hz pair of states
-  into one band with a tail (fig11).
+  of the pendulum). In the 220-roller ensemble (400 periods, seed 0) the rollers' dipole
+  coupling smears the 40 Hz pair of states into one band with a tail, 0 % locked, |phi_R| 0.11
+  (fig11). Kept only within 2.5 a it leaves two bands (2 % locked, |phi_R| 0.15); removed, the
+  rollers lock 100 % into the two states (two sharp bands, half each) but no longer flock
+  (|phi_R| 0.06): the coupling that orders this flock is what de-synchronises it from the field
+  (``benchmarks/roller_flock_bands.py``).
 * The dynamics are chaotic: d loss/d params through a window of P periods grows roughly
   10x per period at 10 Oe (8 rollers), and overflows float32 within ~10 periods for 220
   rollers. Calibrate on many short windows (a few periods each), not one long one.

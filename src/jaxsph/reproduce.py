@@ -641,6 +641,10 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
                                "(benchmarks/roller_strobe_map.py) has them: at the heading setting, 50 Oe, it is "
                                "chaotic at 20 and 30-35 Hz (no band), bistable at 40 Hz (swings, -1.00 / -0.35) and "
                                "50 Hz (rolls, -0.70 / -0.50), and one rolling band at 60 Hz (-0.50).",
+                               "In the ensemble the rollers' dipole coupling smears the flock's two states into one "
+                               "band with a tail. Without it (benchmarks/roller_flock_bands.py: 220 rollers, 400 "
+                               "periods at the heading setting's 40 Hz / 50 Oe) they lock 100 % into the two states, "
+                               "two sharp bands, but do not flock (|phi_R| 0.06 against 0.11 with it).",
                                "At a fixed field phase the field holds every moment near its last direction, so even "
                                "unsynchronised rollers crowd cos(theta) = -1 at the zero crossing: the band count of "
                                "the pooled values cannot read 'uniform'; the lock fraction tells an uncorrelated gas "
