@@ -11,11 +11,12 @@ series of ranges in units of the radius a ("all" = the model as it is, 0 = no co
 range it reports phi_R (mean |phi_R| over the second half), the locked fraction
 (``observables.phase_locked``), the band count of fig11 (``observables.count_bands``), the
 20-bin density of the pooled cos(theta), the locked rollers' states (mean cos(theta) rounded to
-0.05, with their shares) and the mean in-plane speed.
+0.05, with their shares), the mean in-plane speed and the persistence (mean cosine between
+successive periods' velocities: +1 rolling on, -1 swinging forth and back, ~0 chaotic).
 
     python benchmarks/roller_flock_bands.py --out benchmarks/results_roller_flock_bands_cpu.json
 
-About 8 min on one core for the five default ranges x 220 rollers x 400 periods (each range is
+About 8-11 min on one core for the five default ranges x 220 rollers x 400 periods (each range is
 its own compilation, reported apart as compile_s; wall_s is the run alone).
 """
 
@@ -69,11 +70,13 @@ def one_range(cfg, cut_over_a, n_periods):
     locked = obs.phase_locked(c)
     means = np.round(c.mean(0)[locked] / 0.05) * 0.05
     states = {f"{x:+.2f}": round(float(np.mean(means == x)), 3) for x in np.unique(means)}
+    speed = np.linalg.norm(v, axis=-1)  # (frames, N) per-period mean velocities [m/s]
+    dots = np.sum(v[1:] * v[:-1], -1) / np.maximum(speed[1:] * speed[:-1], 1e-30)
     return dict(dipole_range=_range_label(cut_over_a), cutoff_m=cutoff, n_sub=st.n_sub,
                 phi_R=float(np.mean(np.abs(np.asarray(obs.rotational_order(r, v))))),
                 locked_fraction=float(locked.mean()), bands=n_bands, locked_states=states,
                 density20=[round(float(x), 2) for x in dens],
-                speed_mm_s=float(np.mean(np.linalg.norm(v, axis=-1))) * 1e3,
+                speed_mm_s=float(np.mean(speed)) * 1e3, persistence=float(np.mean(dots)),
                 compile_s=compile_s, wall_s=wall)
 
 

@@ -161,9 +161,10 @@ Known limits (measured, see the report of issue 4)
   of the pendulum). In the 220-roller ensemble (400 periods, seed 0) the rollers' dipole
   coupling smears the 40 Hz pair of states into one band with a tail, 0 % locked, |phi_R| 0.11
   (fig11). Kept only within 2.5 a it leaves two bands (2 % locked, |phi_R| 0.15); removed, the
-  rollers lock 100 % into the two states (two sharp bands, half each) but no longer flock
-  (|phi_R| 0.06): the coupling that orders this flock is what de-synchronises it from the field
-  (``benchmarks/roller_flock_bands.py``).
+  rollers lock 100 % into the two states (two sharp bands, half each). Those states are swings
+  forth and back (persistence -1.00) that carry a roller nowhere, so there is no flock (|phi_R|
+  0.06); with the coupling the rollers roll on for a few periods (persistence +0.26) and flock:
+  here the flock needs the coupling that breaks the lock (``benchmarks/roller_flock_bands.py``).
 * The dynamics are chaotic: d loss/d params through a window of P periods grows roughly
   10x per period at 10 Oe (8 rollers), and overflows float32 within ~10 periods for 220
   rollers. Calibrate on many short windows (a few periods each), not one long one.

@@ -644,7 +644,8 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
                                "In the ensemble the rollers' dipole coupling smears the flock's two states into one "
                                "band with a tail. Without it (benchmarks/roller_flock_bands.py: 220 rollers, 400 "
                                "periods at the heading setting's 40 Hz / 50 Oe) they lock 100 % into the two states, "
-                               "two sharp bands, but do not flock (|phi_R| 0.06 against 0.11 with it).",
+                               "two sharp bands, but these are swings forth and back that carry a roller nowhere, "
+                               "and there is no flock (|phi_R| 0.06 against 0.11 with it).",
                                "At a fixed field phase the field holds every moment near its last direction, so even "
                                "unsynchronised rollers crowd cos(theta) = -1 at the zero crossing: the band count of "
                                "the pooled values cannot read 'uniform'; the lock fraction tells an uncorrelated gas "
