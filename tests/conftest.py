@@ -7,12 +7,30 @@ Float32 is the default everywhere; tests that need float64 (gradient checks) use
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before anything loads OpenBLAS (jaxsph.reduced)
-# the CLI's persistent compilation cache stays off in tests (every compile is measured fresh, and
-# nothing is written under the home directory); tests/test_cli_run.py checks its rules
+# the CLI's persistent compilation cache (under the home directory) stays off in tests; its rules
+# are checked in tests/test_cli_run.py. The tests' own cache is below: temporary, one per run.
 os.environ.setdefault("JAXSPH_CACHE_DIR", "")
+
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
+
+# One XLA compilation cache for the whole test run, shared by the pytest-xdist workers and removed
+# at the end: many tests build the same small scenes and compile the same programs, which the
+# cache then loads instead of compiling again. The first process to load this file (pytest, or
+# xdist's controller) names the directory and the workers it starts inherit the name through the
+# environment; every run starts empty. JAXSPH_TEST_XLA_CACHE=0 runs without it.
+TEST_XLA_CACHE = os.environ.setdefault("JAXSPH_TEST_XLA_CACHE_DIR",
+                                       os.path.join(tempfile.gettempdir(), f"jaxsph-test-xla-{os.getpid()}"))
+if os.environ.get("JAXSPH_TEST_XLA_CACHE", "1") != "0":
+    jax.config.update("jax_compilation_cache_dir", TEST_XLA_CACHE)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if not hasattr(session.config, "workerinput"):  # the controller, after every worker is done
+        shutil.rmtree(TEST_XLA_CACHE, ignore_errors=True)
 
 
 @pytest.fixture

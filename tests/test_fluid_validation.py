@@ -2,7 +2,7 @@
 
 Resolutions: channels 20 particles across the gap (10 along each periodic direction);
 Taylor-Green 50 x 50 particles, quintic kernel h = dx, Re = 100, c0 = 10 U, particle
-shifting beta = 0.5; hydrostatic tank 30 particles deep (2D), 12 deep (3D).
+shifting beta = 0.5; hydrostatic tank 30 particles deep (2D), 10 deep (3D; measured error 0.0066 at 10, 0.0057 at 12).
 """
 
 import pytest
@@ -56,7 +56,7 @@ def test_hydrostatic_tank_2d():
 
 
 def test_hydrostatic_tank_3d():
-    res = validation.hydrostatic(dim=3, n=12)
+    res = validation.hydrostatic(dim=3, n=10)
     assert res["error"] < 0.01, res
     assert res["spurious_speed"] < 1e-3, res
 

@@ -126,13 +126,11 @@ def test_roller_step_derivatives_match_reference_step(x64):
         assert float(j_new[k]) == pytest.approx(float(g_ref[0][k]), rel=1e-8), k
 
 
-@pytest.mark.parametrize("steps", [False, True])
-def test_checkpointed_gradient_equals_plain(x64, steps):
+def test_checkpointed_gradient_equals_plain(x64):
     """simulate's remat (per record interval, and per step keeping the Cholesky factor) leaves
     the gradient unchanged."""
     s0, p, st = _scene(n=8, seed=2)
     st = R.ReducedStatic(**{**st.__dict__, "n_steps": 12, "record_every": 4, "rotational_noise": False})
-    st_ck = R.ReducedStatic(**{**st.__dict__, "checkpoint": True, "checkpoint_steps": steps})
 
     def loss(alpha, static):
         _, v = R.simulate_window_average(s0, p._replace(alpha_s=alpha[0], alpha_t=alpha[1]), static, 2)
@@ -140,5 +138,7 @@ def test_checkpointed_gradient_equals_plain(x64, steps):
 
     alpha = jnp.stack([p.alpha_s, p.alpha_t])
     g_plain = jax.jit(jax.grad(lambda a: loss(a, st)))(alpha)
-    g_ck = jax.jit(jax.grad(lambda a: loss(a, st_ck)))(alpha)
-    np.testing.assert_allclose(g_ck, g_plain, rtol=1e-10)
+    for steps in (False, True):
+        st_ck = R.ReducedStatic(**{**st.__dict__, "checkpoint": True, "checkpoint_steps": steps})
+        g_ck = jax.jit(jax.grad(lambda a: loss(a, st_ck)))(alpha)
+        np.testing.assert_allclose(g_ck, g_plain, rtol=1e-10, err_msg=f"checkpoint_steps={steps}")

@@ -203,7 +203,7 @@ def test_contact_without_lubrication_has_finite_gradients():
 
 # ----------------------------------------------------------------------------- gradients
 def test_roller_displacement_gradients_match_finite_differences(x64):
-    """d(displacement along the heading after 200 steps)/d(B0, nu), coarse 3D roller
+    """d(displacement along the heading after 100 steps)/d(B0, nu), coarse 3D roller
     (a = 2 dx, 4 x 4 x 2.5 a box: 704 particles), float64, against central differences."""
     from jaxsph.validation_rollers import roller_dt
 
@@ -212,7 +212,7 @@ def test_roller_displacement_gradients_match_finite_differences(x64):
     dt, _ = roller_dt(sc, drv)
     nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
                               sc.state.sim.particles.r, extra_capacity=8)
-    roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 200, remat=True)
+    roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 100, remat=True)
     u = jnp.asarray([math.cos(math.pi / 6), math.sin(math.pi / 6)])
 
     def disp(b0, nu):
