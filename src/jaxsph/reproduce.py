@@ -550,10 +550,15 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
                      smooth_slip_factor=smooth["res"]["slip_factor"]))
 
 
-def fig10(runs: Runs, out_dir) -> FigureResult:
+def eye_spectrum(run: dict) -> dict:
+    """fig10's analysis of a reduced vortex run (``Runs.rollers("vortex")``): the spectrum of the
+    eye (the colloids' centre of mass, one sample per field period) over the second half, with
+    ``freqs`` [Hz], ``power``, the highest peak ``f_peak`` [Hz], the ``resolution`` 1/T [Hz], its
+    ``prominence`` (power over the median power), ``is_peak`` (an oscillation, not a drift: a
+    maximum above the lowest bins, > 3x the median, no higher neighbour), the eye's ``rms``
+    excursion [m] and the cloud's ``rotation_frequency`` |Omega| / 2 pi [Hz]."""
     from jaxsph import observables as obs
 
-    run = runs.rollers("vortex")
     tr = run["traj"]
     eye = np.asarray(obs.vortex_eye(tr.r))
     h = _second_half(tr.t.size)
@@ -567,23 +572,34 @@ def fig10(runs: Runs, out_dir) -> FigureResult:
     k = int(np.argmin(np.abs(freqs - fp)))
     prominent = float(power[k] / max(np.median(power[1:]), 1e-300))
     is_peak = k >= 2 and prominent > 3 and power[k] >= power[k - 1] and (k + 1 >= power.size or power[k] >= power[k + 1])
+    # the cloud's rotation rate about its centre of mass, beside the eye's peak
+    spin = float(np.abs(np.mean(np.asarray(obs.rotation_frequency(tr.r[h], tr.v[h])))))
+    return dict(t=tr.t, eye=eye, freqs=freqs, power=power, f_peak=fp, resolution=res, prominence=prominent,
+                is_peak=bool(is_peak), lowest_bin=k < 2, rms=amp, rotation_frequency=spin)
+
+
+def fig10(runs: Runs, out_dir) -> FigureResult:
+    run = runs.rollers("vortex")
+    e = eye_spectrum(run)
+    fp, res, prominent, amp, spin = e["f_peak"], e["resolution"], e["prominence"], e["rms"], e["rotation_frequency"]
     ours = f"{fp:.3f} Hz (resolution {res:.3f} Hz)"
-    if k < 2:
+    if e["lowest_bin"]:
         ours += "; maximum at the lowest frequency: a drift, no oscillation peak"
     rows = [Row("vortex-eye spectrum peak frequency", "~0.22 Hz", ours,
-                MODEL_REDUCED, _verdict(run, is_peak and abs(fp - 0.22) <= max(0.5 * 0.22, res),
+                MODEL_REDUCED, _verdict(run, e["is_peak"] and abs(fp - 0.22) <= max(0.5 * 0.22, res),
                                         "criterion: a peak above the lowest bin, > 3x median power, "
                                         "within 50 % of 0.22 Hz")),
             Row("peak power / median power", "pronounced peak", f"{prominent:.1f}", MODEL_REDUCED),
             Row("rms excursion of the eye", "oscillates about the trap centre", f"{1e3 * amp:.3f} mm", MODEL_REDUCED)]
-    # the eye of a lopsided cloud that turns as a whole goes round at the cloud's own rotation rate
-    spin = float(np.abs(np.mean(np.asarray(obs.rotation_frequency(tr.r[h], tr.v[h])))))
     rows.append(Row("rotation rate of the cloud about its centre of mass, |Omega| / 2 pi (second half)",
                     "~1.1 Hz at the profile's peak (derived: 5 mm/s / (2 pi 0.7 mm))", f"{spin:.3f} Hz", MODEL_REDUCED))
-    img = _plot_fig10(tr.t, eye, freqs, power, fp, out_dir)
+    img = _plot_fig10(e["t"], e["eye"], e["freqs"], e["power"], fp, out_dir)
     return FigureResult("fig10", "Vortex-eye oscillation", rows, [img],
                         notes=[_describe(run), "Eye = centre of mass of the colloids, one sample per field period; "
-                               "spectrum of the second half (Hann window, x and y powers summed)."],
+                               "spectrum of the second half (Hann window, x and y powers summed).",
+                               "One periodogram's peak moves with the seed: at the heading setting's paper scale "
+                               "seeds 0-9 peak at 0.18-0.66 Hz (mean 0.36 Hz), and their mean spectrum is flat "
+                               "within 2x over 0.12-0.72 Hz (benchmarks/eye_spectrum_seeds.py)."],
                         numbers=dict(f_peak=fp, resolution=res, prominence=prominent, rms=amp, rotation_frequency=spin))
 
 
