@@ -13,7 +13,7 @@ over the seeds (each seed's power divided by its total, so every seed weighs the
     python benchmarks/eye_spectrum_seeds.py --seeds 3 4 5 --out B.json     # the other core
     python benchmarks/eye_spectrum_seeds.py --merge A.json B.json --out benchmarks/results_eye_spectrum_seeds_cpu.json
 
-About 5 min per seed on one core (the heading setting at paper scale, 2000 periods).
+About 4-6 min per seed on one core (the heading setting at paper scale, 2000 periods).
 """
 
 from __future__ import annotations

@@ -599,7 +599,7 @@ def fig10(runs: Runs, out_dir) -> FigureResult:
                                "spectrum of the second half (Hann window, x and y powers summed).",
                                "One periodogram's peak moves with the seed: at the heading setting's paper scale "
                                "seeds 0-9 peak at 0.18-0.66 Hz (mean 0.36 Hz), and their mean spectrum is flat "
-                               "within 2x over 0.12-0.72 Hz (benchmarks/eye_spectrum_seeds.py)."],
+                               "within 2.1x over 0.12-0.72 Hz (benchmarks/eye_spectrum_seeds.py)."],
                         numbers=dict(f_peak=fp, resolution=res, prominence=prominent, rms=amp, rotation_frequency=spin))
 
 
