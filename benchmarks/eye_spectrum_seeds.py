@@ -97,6 +97,8 @@ def main(argv=None):
                     reports.append(json.load(fh))
             except (OSError, json.JSONDecodeError) as exc:
                 ap.error(f"--merge {path}: not a readable JSON report of this script ({exc})")
+            if reports[-1].get("benchmark") != "eye_spectrum_seeds" or not reports[-1].get("rows"):
+                ap.error(f"--merge {path}: not a report of eye_spectrum_seeds.py (no 'rows' of seeds)")
         rows = sorted((r for rep in reports for r in rep["rows"]), key=lambda r: r["seed"])
         config, scale = reports[0]["config"], reports[0]["scale"]
         wall = sum(rep["wall_s"] for rep in reports)

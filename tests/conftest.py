@@ -21,7 +21,9 @@ import pytest  # noqa: E402
 # at the end: many tests build the same small scenes and compile the same programs, which the
 # cache then loads instead of compiling again. The first process to load this file (pytest, or
 # xdist's controller) names the directory and the workers it starts inherit the name through the
-# environment; every run starts empty. JAXSPH_TEST_XLA_CACHE=0 runs without it.
+# environment; every run starts empty. JAXSPH_TEST_XLA_CACHE=0 runs without it. A directory the
+# caller named in JAXSPH_TEST_XLA_CACHE_DIR is used but never removed.
+_NAMED_HERE = "JAXSPH_TEST_XLA_CACHE_DIR" not in os.environ
 TEST_XLA_CACHE = os.environ.setdefault("JAXSPH_TEST_XLA_CACHE_DIR",
                                        os.path.join(tempfile.gettempdir(), f"jaxsph-test-xla-{os.getpid()}"))
 if os.environ.get("JAXSPH_TEST_XLA_CACHE", "1") != "0":
@@ -29,7 +31,8 @@ if os.environ.get("JAXSPH_TEST_XLA_CACHE", "1") != "0":
 
 
 def pytest_sessionfinish(session, exitstatus):
-    if not hasattr(session.config, "workerinput"):  # the controller, after every worker is done
+    # the process that named the directory (pytest, or xdist's controller after every worker is done)
+    if _NAMED_HERE and not hasattr(session.config, "workerinput"):
         shutil.rmtree(TEST_XLA_CACHE, ignore_errors=True)
 
 
