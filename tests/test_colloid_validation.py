@@ -260,6 +260,8 @@ def test_colloid_bad_inputs_each_one_line_error():
     ("sedimentation", "density_ratio", "1", "density_ratio"),
     ("stokes_drag", "t_end", "nan", "t_end"),
     ("single_roller", "n_periods", "0", "n_periods"),
+    ("couette", "times", "0.05,0.02", "times"),
+    ("poiseuille", "times", "-1", "times"),
 ])
 def test_validate_bad_case_options_are_one_line_errors(capsys, case, key, value, match):
     from jaxsph.cli import main

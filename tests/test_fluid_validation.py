@@ -67,9 +67,21 @@ def test_validate_cli_json(capsys):
     from jaxsph.cli import main
 
     rc = main(["validate", "couette", "--set", "n=12", "--set", "times=0.0225,0.045,0.1125", "--json"])
-    out = json.loads(capsys.readouterr().out)
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
     assert {"case", "metric", "error", "tolerance", "passed"} <= set(out)
     assert out["case"] == "couette" and rc == (0 if out["passed"] else 1)
+    # the progress bar goes to stderr, named by the case and counting every step to the last time
+    last = cap.err.replace("\r", "\n").strip().splitlines()[-1]
+    assert last.startswith("couette") and f"{out['steps']}/{out['steps']}" in last, cap.err
+
+
+def test_validate_cli_quiet_has_no_progress_bar(capsys):
+    from jaxsph.cli import main
+
+    main(["validate", "couette", "--set", "n=12", "--set", "times=0.0225", "--json", "--quiet"])
+    cap = capsys.readouterr()
+    assert cap.err == "" and '"case": "couette"' in cap.out
 
 
 def test_validate_cli_bad_option(capsys):

@@ -15,9 +15,11 @@ arguments plus the case's own (``t_end``, ``times``...).
 from __future__ import annotations
 
 import argparse
+import contextvars
 import inspect
 import json
 import math
+import sys
 import time
 
 import numpy as np
@@ -65,6 +67,22 @@ def _split(builder, overrides, own):
     return scene_kw, case_kw
 
 
+# the case name while ``jaxsph validate`` runs with its progress bar on (None: a case called from
+# Python, or --quiet, shows none)
+_PROGRESS = contextvars.ContextVar("jaxsph_validate_progress", default=None)
+
+
+def step_progress(total):
+    """A progress bar over a case's ``total`` time steps, on stderr: shown while ``jaxsph validate``
+    runs a case (unless ``--quiet``; a long case such as ``single_roller`` at a = 4 dx takes
+    1-2 h), disabled when a case function is called from Python (tests, benchmarks)."""
+    from tqdm import tqdm
+
+    desc = _PROGRESS.get()
+    return tqdm(total=int(total), desc=desc, unit="step", disable=desc is None, file=sys.stderr,
+                dynamic_ncols=True, mininterval=1.0, smoothing=0.3)
+
+
 def run_to_times(scene, times, *, dt=None, chunk=200):
     """Advance the scene, returning the state at each requested time (dt adjusted to hit them)."""
     lim = time_step_limits(scene.state, scene.params, scene.static)
@@ -75,13 +93,15 @@ def run_to_times(scene, times, *, dt=None, chunk=200):
     sim = Simulator(scene.static, scene.params, dt)
     state, nbrs = scene.state, sim.allocate(scene.state)
     out, done = [], 0
-    for t in times:
-        target = int(round(t / dt))
-        while done < target:
-            k = min(chunk, target - done)
-            state, nbrs, _ = sim.advance(state, nbrs, k)
-            done += k
-        out.append((state, nbrs))
+    with step_progress(max(int(round(t / dt)) for t in times)) as bar:
+        for t in times:
+            target = int(round(t / dt))
+            while done < target:
+                k = min(chunk, target - done)
+                state, nbrs, _ = sim.advance(state, nbrs, k)
+                done += k
+                bar.update(k)
+            out.append((state, nbrs))
     return out, sim, dt
 
 
@@ -118,7 +138,10 @@ def couette(**overrides):
 
 
 def _channel_case(name, sc, times, dim, exact, u_ref):
-    times = tuple(float(t) for t in times)
+    times = tuple(float(t) for t in (times if isinstance(times, (tuple, list)) else (times,)))
+    if not all(math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
+        raise ConfigError(f"{name}: times = {','.join(f'{t:g}' for t in times)}; need increasing "
+                          "times > 0 (e.g. --set times=0.05,0.1)")
     t0 = time.perf_counter()
     states, _, dt = run_to_times(sc, times)
     nf = sc.static.n_fluid
@@ -131,7 +154,7 @@ def _channel_case(name, sc, times, dim, exact, u_ref):
     tol = 0.01 if dim == 2 else 0.02
     return _result(name, "max |u - u_exact| / u_ref over the fluid at each time", max(errs), tol,
                    errors_at_times=errs, times=list(times), dim=dim, n_particles=sc.static.n, dt=dt,
-                   wall_s=time.perf_counter() - t0)
+                   steps=int(round(times[-1] / dt)), wall_s=time.perf_counter() - t0)
 
 
 def taylor_green(**overrides):
@@ -198,6 +221,7 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene or case option (repeatable), e.g. --set dim=3 --set n=16")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr otherwise)")
 
 
 def main(args) -> int:
@@ -222,7 +246,11 @@ def main(args) -> int:
     for k, v in overrides.items():
         if k in sig and sig[k].annotation in (float, "float") and isinstance(v, int):
             overrides[k] = float(v)
-    res = CASES[args.case](**overrides)
+    token = _PROGRESS.set(None if args.quiet else args.case)
+    try:
+        res = CASES[args.case](**overrides)
+    finally:
+        _PROGRESS.reset(token)
     if args.json:
         print(json.dumps(res))
     else:

@@ -104,14 +104,18 @@ def _run(sc, t_end, record, chunk=2000):
 def advance_recorded(sc, dt, n_steps, record, chunk=2000):
     """Advance a colloid scene n_steps (>= 1) in chunks; return the final state and the per-step
     records of ``record(cs)`` concatenated as float64 arrays."""
+    from jaxsph.validation import step_progress  # lazy: validation imports this module
+
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt, record=record)
     cs, nbrs = sc.state, sim.allocate(sc.state)
     recs, done = [], 0
-    while done < n_steps:
-        k = min(chunk, n_steps - done)
-        cs, nbrs, rec = sim.advance(cs, nbrs, k)
-        recs.append(jax.tree.map(lambda x: np.asarray(x, np.float64), rec))
-        done += k
+    with step_progress(n_steps) as bar:
+        while done < n_steps:
+            k = min(chunk, n_steps - done)
+            cs, nbrs, rec = sim.advance(cs, nbrs, k)
+            recs.append(jax.tree.map(lambda x: np.asarray(x, np.float64), rec))
+            done += k
+            bar.update(k)
     return cs, jax.tree.map(lambda *xs: np.concatenate(xs), *recs)
 
 
