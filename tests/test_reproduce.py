@@ -32,7 +32,12 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     assert math.isclose(num["mean_I"], float(h.mean()), rel_tol=1e-6, abs_tol=1e-9)
     # the spinners do spin in this case (otherwise I = 0 would be trivially "around zero")
     assert num["periods_with_spinners"] > 0.5
-    assert "wrote" in capsys.readouterr().out
+    cap = capsys.readouterr()
+    assert "wrote" in cap.out
+    # progress on stderr: the figure, then its run's start and end
+    said = [ln for ln in cap.err.splitlines() if ln.startswith("reproduce: ")]
+    assert said[0] == "reproduce: fig3 (small scale)" and said[1].startswith("reproduce: reduced spinners"), said
+    assert "done in" in said[-1], said
 
 
 @pytest.mark.parametrize("name", sorted(RP.UNAVAILABLE))

@@ -73,6 +73,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 
 import numpy as np
@@ -180,10 +181,12 @@ def resolve(figure: str) -> tuple:
 class Runs:
     """Reduced-model runs shared by the figures of one invocation (numpy trajectories)."""
 
-    def __init__(self, scale: Scale, seed: int = 0, roller_params=None, params_source=""):
+    def __init__(self, scale: Scale, seed: int = 0, roller_params=None, params_source="", progress=False):
         """roller_params: an optional ``sweep.SweepConfig`` whose [params] (effective inertia,
-        drag factors, hydro, kappa, ...) replace the Table II defaults of the roller runs."""
-        self.scale, self.seed, self._cache = scale, seed, {}
+        drag factors, hydro, kappa, ...) replace the Table II defaults of the roller runs.
+        progress: say on stderr when each run starts and ends (a reduced run is one compiled scan)
+        and show a step bar for the full-model roller."""
+        self.scale, self.seed, self._cache, self.progress = scale, seed, {}, progress
         self.roller_params, self.params_source = roller_params, params_source
         # (f, H0) of each roller phase: ROLLER_PHASES, or the [phases] of the --params config
         phases = getattr(roller_params, "phases", None)
@@ -211,6 +214,10 @@ class Runs:
             self._cache[key] = self._run_single_roller(dict(setting))
         return self._cache[key]
 
+    def say(self, msg):
+        if self.progress:
+            print(f"reproduce: {msg}", file=sys.stderr, flush=True)
+
     def _run_single_roller(self, setting):
         """Full model: one roller on the bottom wall (validation_rollers' scene, step and analysis)."""
         import inspect
@@ -228,9 +235,15 @@ class Runs:
         dt, _ = VR.roller_dt(scene, drv)
         period = 1.0 / drv["freq"]
         n_steps = int(math.ceil(self.scale.roller_periods * period / dt))
+        from jaxsph.validation import progress_named
+
+        label = f"full-model roller, w tau = {a['omega_tau']:g}, Lambda = {a['lam']:g}"
+        self.say(f"{label}: {int(scene.static.n)} particles, {n_steps} steps")
         t0 = time.perf_counter()
-        cs, (t, R, om, _) = VR.run_roller(scene, n_steps, dt)
+        with progress_named(label if self.progress else None):
+            cs, (t, R, om, _) = VR.run_roller(scene, n_steps, dt)
         wall = time.perf_counter() - t0
+        self.say(f"{label}: done in {wall:.0f} s")
         R = VR.unwrap_track(R, scene.static.box)  # a fast roller crosses the periodic cell
         R0 = np.asarray(scene.state.colloids.R[0], np.float64)
         z_wall = float(scene.ext.wall.z)
@@ -286,10 +299,13 @@ class Runs:
         # one n_sub for every phase of this kind (one compilation; resolves the fastest one)
         n_sub = max(R.required_n_sub(p, st, ff, units.oe_to_tesla(hh)) for ff, hh in table.values())
         st = dataclasses.replace(st, n_sub=max(st.n_sub, n_sub))
+        label = f"reduced {kind} '{phase}' ({f:g} Hz, {h0:g} Oe)"
+        self.say(f"{label}: {st.n} colloids, {st.n_steps // st.steps_per_period} periods in one compiled scan ...")
         t0 = time.perf_counter()
         _, traj = R.simulate_jit(s0, p, st)
         traj = jax.tree_util.tree_map(np.asarray, traj)
         wall = time.perf_counter() - t0
+        self.say(f"{label}: done in {wall:.0f} s (compilation included)")
         fpp = st.steps_per_period // st.every
         periods, unstable_at = st.n_steps // st.steps_per_period, None
         finite = np.all(np.isfinite(traj.r), axis=(1, 2)) & np.all(np.isfinite(traj.omega.reshape(traj.t.size, -1)), axis=1)
@@ -959,8 +975,9 @@ def write_report(out_dir, figure: str, scale_name: str, results: list, unavailab
     return path
 
 
-def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, params=None):
+def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, params=None, progress=False):
     """Run ``figure`` (a figure or group name) at ``scale``; returns the report path.
+    progress: say on stderr what runs (``jaxsph reproduce`` sets it unless ``--quiet``).
 
     params: optional path of a ``jaxsph sweep`` config (kind = "rollers") whose [params]
     replace the Table II defaults of the reduced roller runs (e.g. the effective values of
@@ -983,13 +1000,15 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
         if roller_params.kind != "rollers":
             raise ConfigError(f"--params {params}: model.kind is {roller_params.kind!r}; the override is for "
                               "the reduced rollers (kind = \"rollers\")")
-    runs = Runs(SCALES[scale], seed=seed, roller_params=roller_params, params_source=str(params or ""))
+    runs = Runs(SCALES[scale], seed=seed, roller_params=roller_params, params_source=str(params or ""),
+                progress=progress)
     t0 = time.perf_counter()
     results, missing = [], {}
     for name in names:
         if name in UNAVAILABLE:
             missing[name] = UNAVAILABLE[name]
             continue
+        runs.say(f"{name} ({scale} scale)")
         results.append(RUNNERS[name](runs, out_dir))
     return write_report(out_dir, figure, scale, results, missing, time.perf_counter() - t0)
 
@@ -1004,10 +1023,11 @@ def add_arguments(parser):
     parser.add_argument("--params", default=None, metavar="SWEEP.toml",
                         help="take the reduced rollers' [params] from a jaxsph sweep config (e.g. "
                              "calibrate/sweep_rollers_hydro.toml) instead of Table II; the report states them")
+    parser.add_argument("--quiet", action="store_true", help="do not say on stderr what runs")
 
 
 def main(args) -> int:
-    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params)
+    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=not args.quiet)
     print(f"jaxsph reproduce {args.figure}: wrote {path}")
     with open(path, encoding="utf-8") as fh:
         for line in fh:

@@ -15,6 +15,7 @@ arguments plus the case's own (``t_end``, ``times``...).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import contextvars
 import inspect
 import json
@@ -70,6 +71,17 @@ def _split(builder, overrides, own):
 # the case name while ``jaxsph validate`` runs with its progress bar on (None: a case called from
 # Python, or --quiet, shows none)
 _PROGRESS = contextvars.ContextVar("jaxsph_validate_progress", default=None)
+
+
+@contextlib.contextmanager
+def progress_named(desc):
+    """Within the block, the validation step loops show a progress bar labelled ``desc``
+    (None: no bar). ``jaxsph validate`` and ``jaxsph reproduce`` use it."""
+    token = _PROGRESS.set(desc)
+    try:
+        yield
+    finally:
+        _PROGRESS.reset(token)
 
 
 def step_progress(total):
@@ -246,11 +258,8 @@ def main(args) -> int:
     for k, v in overrides.items():
         if k in sig and sig[k].annotation in (float, "float") and isinstance(v, int):
             overrides[k] = float(v)
-    token = _PROGRESS.set(None if args.quiet else args.case)
-    try:
+    with progress_named(None if args.quiet else args.case):
         res = CASES[args.case](**overrides)
-    finally:
-        _PROGRESS.reset(token)
     if args.json:
         print(json.dumps(res))
     else:
