@@ -262,6 +262,7 @@ def test_colloid_bad_inputs_each_one_line_error():
     ("single_roller", "n_periods", "0", "n_periods"),
     ("couette", "times", "0.05,0.02", "times"),
     ("poiseuille", "times", "-1", "times"),
+    ("taylor_green", "t_end", "-1", "t_end"),
 ])
 def test_validate_bad_case_options_are_one_line_errors(capsys, case, key, value, match):
     from jaxsph.cli import main

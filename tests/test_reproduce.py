@@ -49,7 +49,8 @@ def test_unavailable_figures_exit_2_with_one_line(name, tmp_path, capsys):
     assert not (tmp_path / "report.md").exists()  # no fake result
 
 
-@pytest.mark.parametrize("argv,word", [(["reproduce", "fig12"], "fig12"), (["reproduce", "fig3", "--scale", "huge"], "--scale")])
+@pytest.mark.parametrize("argv,word", [(["reproduce", "fig12"], "fig12"), (["reproduce", "fig3", "--scale", "huge"], "--scale"),
+                                       (["reproduce", "fig7", "--seed", "-1"], "--seed")])
 def test_bad_names_exit_2(argv, word, capsys):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip()

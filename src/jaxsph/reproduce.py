@@ -986,6 +986,8 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
     single figure that is not available.
     """
     names = resolve(figure)
+    if not (isinstance(seed, int) and 0 <= seed < 2**32):
+        raise ConfigError(f"--seed {seed!r}: out of range; allowed: integers 0 ... 2^32 - 1")
     if scale not in SCALES:
         raise ConfigError(f"--scale: {scale!r} unknown; allowed: {', '.join(SCALES)}")
     if len(names) == 1 and names[0] in UNAVAILABLE:

@@ -97,6 +97,10 @@ def step_progress(total):
 
 def run_to_times(scene, times, *, dt=None, chunk=200):
     """Advance the scene, returning the state at each requested time (dt adjusted to hit them)."""
+    times = [float(t) for t in times]
+    if not all(math.isfinite(t) and t > 0 for t in times) or times != sorted(set(times)):
+        raise ConfigError(f"times / t_end = {','.join(f'{t:g}' for t in times)}: need finite times > 0 in "
+                          "increasing order (e.g. --set times=0.05,0.1; t_end = 0 selects the case's default)")
     lim = time_step_limits(scene.state, scene.params, scene.static)
     dt = choose_dt(lim, dt, forcible=False)
     # a common step that divides the first time; later times are rounded to whole steps
@@ -151,9 +155,6 @@ def couette(**overrides):
 
 def _channel_case(name, sc, times, dim, exact, u_ref):
     times = tuple(float(t) for t in (times if isinstance(times, (tuple, list)) else (times,)))
-    if not all(math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
-        raise ConfigError(f"{name}: times = {','.join(f'{t:g}' for t in times)}; need increasing "
-                          "times > 0 (e.g. --set times=0.05,0.1)")
     t0 = time.perf_counter()
     states, _, dt = run_to_times(sc, times)
     nf = sc.static.n_fluid
