@@ -225,6 +225,7 @@ class Runs:
         from jaxsph import state as S
         from jaxsph import validation_rollers as VR
         from jaxsph.scenes import roller_cases
+        from jaxsph.validation import progress_named
 
         kw = {"n_radius": self.scale.roller_n_radius, **setting}
         a = {k: p.default for k, p in inspect.signature(roller_cases.single_roller).parameters.items()}
@@ -235,8 +236,6 @@ class Runs:
         dt, _ = VR.roller_dt(scene, drv)
         period = 1.0 / drv["freq"]
         n_steps = int(math.ceil(self.scale.roller_periods * period / dt))
-        from jaxsph.validation import progress_named
-
         label = f"full-model roller, w tau = {a['omega_tau']:g}, Lambda = {a['lam']:g}"
         self.say(f"{label}: {int(scene.static.n)} particles, {n_steps} steps")
         t0 = time.perf_counter()

@@ -171,9 +171,9 @@ def _channel_case(name, sc, times, dim, exact, u_ref):
 
 
 def taylor_green(**overrides):
-    sc, a, opts = _build(scenes.taylor_green, overrides, {"t_end": 1.0})
+    sc, a, opts = _build(scenes.taylor_green, overrides, {"t_end": 0.0})
     re, U, L = a["re"], a["U"], a["L"]
-    t_end = float(opts["t_end"])
+    t_end = float(opts["t_end"]) or 1.0  # default: t = L / U = 1
     t0 = time.perf_counter()
     (st, _), = run_to_times(sc, (t_end,))[0]
     v = np.asarray(st.particles.v, np.float64)
