@@ -116,7 +116,8 @@ The choice made here (two parts)
    0.94 gives V / (w a) = 0.309 / 0.341 / 0.376 at w tau = 4 / 5 / 6, and the fast roller sinks
    by 2-5 % of a, which raises the load factor; the sinking is mostly an artefact of that coarse
    sphere and of the lid at 3 a: at 4 dx, or at 3 dx with the lid at 5 a, the slip is 0.255-0.287
-   over w tau = 4-6 (``validation_rollers`` docstring).
+   over w tau = 4-6, and at 4 dx with the lid at 5 a it is 0.195-0.220 and flat over w tau = 3-9
+   (``validation_rollers`` docstring): zeta = 0.94, fixed for the 3 dx cell, is low for 4 dx.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)

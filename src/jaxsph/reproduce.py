@@ -558,7 +558,10 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
         "lone roller over. "
         "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its "
-        "dependence on the drive. " + _describe_roller(smooth) + " (smooth sphere)"],
+        "dependence on the drive. Resolution: at a = 3 dx (paper scale) the slip rises ~1.45x over w tau = 3-9, "
+        "at a = 4 dx it is flat at 0.20-0.22 (0.195 / 0.220 / 0.211 at w tau = 3 / 6 / 9; "
+        "benchmarks/results_roller_slip_resolution_cpu.json): the rise is the coarse sphere's sinking, and "
+        "zeta was not refitted at 4 dx. " + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
                      setting=dict(FULL_ROLLER_SETTING), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],

@@ -147,8 +147,23 @@ it sits (1.032 a at w tau = 9, a load factor (1.096/1.032)^25 = 4.5 on the frict
 a finer sphere does not cure it: a = 4 dx (lid 3 a, 17,280 particles, 59 min) gives V/(w a) = 0.311,
 lateral deviation 4.1 %, and sinks as far (mean heights 1.095, 1.092, 1.062, 1.037, 1.028 a), so
 at this rotational Reynolds number (w a^2 / nu = 15) the downward force is not only the coarse
-resolution of the frictionless w tau = 6 runs above. ``reproduce.FIG8_DRIVES`` runs w tau = 3, 4,
-6 and 9.
+resolution of the frictionless w tau = 6 runs above. But that run had the lid at 3 a; with the lid
+at 5 a as well, a = 4 dx (24,960 particles, 5,027 steps, 75-112 min a run on one core with the
+other busy) gives a flat slip:
+
+| w tau | Lambda | turns/period | lateral dev. | V/(w a) | V/(Omega a) | mean s/a per period |
+|---|---|---|---|---|---|---|
+| 3 | 4 | 0.96 | 1.2 % | **0.195** | 0.203 | 1.097, 1.104, 1.106, 1.108, 1.108 |
+| 6 | 2 | 1.01 | 5.9 % | **0.220** | 0.218 | 1.097, 1.108, 1.105, 1.096, 1.081 |
+| 9 | 2 | 1.00 | 4.2 % | **0.211** | 0.212 | 1.097, 1.109, 1.098, 1.089, 1.065 |
+
+So at 4 dx with the lid at 5 a the slip is flat within 13 % over the 3x span, as the paper's is,
+where 3 dx rises 1.45x: the rise was the coarse sphere's sinking (here the roller first lifts,
+then sinks by at most 3 % of a by period 5, and the friction's load factor stays small). The level,
+0.20-0.22, is below the paper's 0.25-0.3 (and 0.195 at w tau = 3 is just under the issue's 0.2):
+zeta = 0.94 was fixed for the 3 dx cell with the lid at 3 a and was not refitted at 4 dx.
+``reproduce.FIG8_DRIVES`` runs w tau = 3, 4, 6 and 9 (at the scale's resolution: 3 dx at paper
+scale).
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
