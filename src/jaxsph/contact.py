@@ -117,7 +117,8 @@ The choice made here (two parts)
    by 2-5 % of a, which raises the load factor; the sinking is mostly an artefact of that coarse
    sphere and of the lid at 3 a: at 4 dx, or at 3 dx with the lid at 5 a, the slip is 0.255-0.287
    over w tau = 4-6, and at 4 dx with the lid at 5 a it is 0.195-0.220 and flat over w tau = 3-9
-   (``validation_rollers`` docstring): zeta = 0.94, fixed for the 3 dx cell, is low for 4 dx.
+   (``validation_rollers`` docstring): zeta = 0.94, fixed for the 3 dx cell, is low for 4 dx;
+   refitted there, zeta = 1.24 gives 0.220-0.288 over w tau = 3-9.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)

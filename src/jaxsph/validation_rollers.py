@@ -161,7 +161,21 @@ So at 4 dx with the lid at 5 a the slip is flat within 13 % over the 3x span, as
 where 3 dx rises 1.45x: the rise was the coarse sphere's sinking (here the roller first lifts,
 then sinks by at most 3 % of a by period 5, and the friction's load factor stays small). The level,
 0.20-0.22, is below the paper's 0.25-0.3 (and 0.195 at w tau = 3 is just under the issue's 0.2):
-zeta = 0.94 was fixed for the 3 dx cell with the lid at 3 a and was not refitted at 4 dx.
+zeta = 0.94 was fixed for the 3 dx cell with the lid at 3 a. Refitted at 4 dx (zeta = 1.24,
+interpolated linearly in zeta for 0.275 at w tau = 6 between 0.94 (0.220) and a probe at 1.43
+(0.309); same file, 52-63 min a run with both cores busy):
+
+| w tau | Lambda | turns/period | lateral dev. | V/(w a) | V/(Omega a) | mean s/a per period |
+|---|---|---|---|---|---|---|
+| 3 | 4 | 0.97 | 2.6 % | **0.220** | 0.226 | 1.096, 1.109, 1.107, 1.108, 1.107 |
+| 4 | 2 | 1.03 | 6.7 % | **0.281** | 0.272 | 1.097, 1.105, 1.101, 1.093, 1.082 |
+| 6 | 2 | 1.01 | 6.0 % | **0.288** | 0.285 | 1.097, 1.100, 1.091, 1.080, 1.074 |
+| 9 | 2 | 0.99 | 5.0 % | **0.275** | 0.277 | 1.096, 1.106, 1.093, 1.072, 1.049 |
+
+Inside 0.2-0.35 at every drive and within 5 % of flat over w tau = 4-9; w tau = 3 (Lambda = 4)
+sits 22 % lower, as it did with zeta = 0.94. The fitted point (w tau = 6) is 5 % above its
+target. The stronger friction lets the fast roller sink further (1.049 a at w tau = 9 and still
+falling), so the w tau = 9 slip is not stationary after 5 periods.
 ``reproduce.FIG8_DRIVES`` runs w tau = 3, 4, 6 and 9 (at the scale's resolution: 3 dx at paper
 scale).
 A lone roller per periodic cell drags the cell's
