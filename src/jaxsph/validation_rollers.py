@@ -173,7 +173,7 @@ interpolated linearly in zeta for 0.275 at w tau = 6 between 0.94 (0.220) and a 
 | 9 | 2 | 0.99 | 5.0 % | **0.275** | 0.277 | 1.096, 1.106, 1.093, 1.072, 1.049 |
 
 Inside 0.2-0.35 at every drive and within 5 % of flat over w tau = 4-9; w tau = 3 (Lambda = 4)
-sits 22 % lower, as it did with zeta = 0.94. The fitted point (w tau = 6) is 5 % above its
+sits 22-24 % lower (11 % lower with zeta = 0.94). The fitted point (w tau = 6) is 5 % above its
 target. The stronger friction lets the fast roller sink further (1.049 a at w tau = 9 and still
 falling), so the w tau = 9 slip is not stationary after 5 periods.
 ``reproduce.FIG8_DRIVES`` runs w tau = 3, 4, 6 and 9 (at the scale's resolution: 3 dx at paper
