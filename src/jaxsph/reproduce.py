@@ -559,9 +559,10 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "lone roller over. "
         "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its "
         "dependence on the drive. Resolution: at a = 3 dx (paper scale) the slip rises ~1.45x over w tau = 3-9, "
-        "at a = 4 dx it is flat at 0.20-0.22 (0.195 / 0.220 / 0.211 at w tau = 3 / 6 / 9; "
+        "at a = 4 dx with the same zeta it is flat at 0.20-0.22 (0.195 / 0.220 / 0.211 at w tau = 3 / 6 / 9; "
         "benchmarks/results_roller_slip_resolution_cpu.json): the rise is the coarse sphere's sinking. "
-        "Refitted at 4 dx (zeta = 1.24) it is 0.220 / 0.281 / 0.288 / 0.275 at w tau = 3 / 4 / 6 / 9. " + _describe_roller(smooth) + " (smooth sphere)"],
+        "With zeta refitted at 4 dx (1.24) it is 0.220 / 0.281 / 0.288 / 0.275 at w tau = 3 / 4 / 6 / 9. "
+        + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
                      setting=dict(FULL_ROLLER_SETTING), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
