@@ -448,6 +448,23 @@ def test_roller_track_is_unwrapped_across_the_periodic_cell():
     assert analyse_roller(t, wrapped, om, true[0], **kw)["lateral_deviation"] > 0.1  # without the box: wrong
 
 
+def test_roller_speed_is_reported_period_by_period():
+    """A roller that speeds up at each period boundary (speed k + 1 in period k, along x): the
+    per-period speeds over w a are (k + 1) / (2 pi) (period 1, a = 1), and the windowed speed from
+    period 1 on is their mean; a slip that is still drifting shows in the list."""
+    from jaxsph.validation_rollers import analyse_roller
+
+    t = np.linspace(0.0, 4.0, 801)
+    x = np.where(t < 1, t, 0.0)
+    for k in range(1, 4):
+        x = np.where(t >= k, k * (k + 1) / 2 + (k + 1) * (t - k), x)
+    R = np.column_stack([x, np.zeros_like(t), np.full_like(t, 1.1)])
+    om = np.tile([0.0, 1.0, 0.0], (len(t), 1))
+    res = analyse_roller(t, R, om, R[0], period=1.0, radius=1.0, z_wall=0.0, s_rest=1.1, heading_deg=0.0)
+    np.testing.assert_allclose(res["speed_over_w_a_per_period"], np.arange(1, 5) / (2 * math.pi), rtol=1e-9)
+    np.testing.assert_allclose(res["speed_over_w_a"], 3.0 / (2 * math.pi), rtol=1e-9)
+
+
 @pytest.mark.parametrize("drive", ["spin_held", "translate"])
 def test_wall_rolling_reference_adds_the_contact_friction_that_friction_forces_exerts(drive, x64):
     """The reference's friction terms (+zeta on f_tt and f_tr per 6 pi mu a, +3/4 zeta on f_rr per
