@@ -50,11 +50,25 @@ def test_unavailable_figures_exit_2_with_one_line(name, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,word", [(["reproduce", "fig12"], "fig12"), (["reproduce", "fig3", "--scale", "huge"], "--scale"),
-                                       (["reproduce", "fig7", "--seed", "-1"], "--seed")])
+                                       (["reproduce", "fig7", "--seed", "-1"], "--seed"),
+                                       (["reproduce", "fig8", "--roller-resolution", "5"], "--roller-resolution")])
 def test_bad_names_exit_2(argv, word, capsys):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and word in err and "allowed" in err
+
+
+def test_roller_resolution_picks_the_friction_fitted_there():
+    """--roller-resolution 4 runs the full-model roller at 4 spacings per radius with zeta = 1.24
+    (refitted there); the scale's own resolution keeps 0.94; everything else is FULL_ROLLER_SETTING."""
+    import dataclasses
+
+    base = dict(RP.FULL_ROLLER_SETTING)
+    for n, zeta in ((3, 0.94), (4, 1.24)):
+        runs = RP.Runs(dataclasses.replace(RP.SCALES["paper"], roller_n_radius=n))
+        got = dict(runs.full_roller_setting())
+        assert got == {**base, "wall_friction": zeta}
+    assert dict(RP.Runs(RP.SCALES["small"]).full_roller_setting()) == base
 
 
 def test_params_file_replaces_the_roller_parameters():

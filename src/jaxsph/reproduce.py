@@ -47,6 +47,10 @@ does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
 as not available, and partial figures say "not available yet" in the table row.
 
+``--roller-resolution N`` (2, 3 or 4) runs the full-model roller at N SPH spacings per radius
+instead of the scale's, with the contact friction fitted at that resolution (``ROLLER_FRICTION``:
+0.94 at 3, 1.24 at 4).
+
 ``--params SWEEP.toml`` replaces the reduced rollers' Table II values by the [params] of a
 ``jaxsph sweep`` config (effective inertia and drag factors, the wall-rotlet coupling
 ``hydro``, the heading alignment, kappa, ...); the report names them. If the config has a
@@ -103,6 +107,13 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # (contact.friction_for_slip) would be 0.70.
 FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("pair", True), ("box_z", 5.0), ("omega_tau", 4.0), ("lam", 2.0))
 FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
+# zeta of the contact friction at each resolution of the full-model roller (SPH spacings per radius,
+# ``--roller-resolution``), each fixed for a slip of 0.275 at that resolution with the lid at 5 a:
+# 0.94 at 3 dx (above; 0.228-0.330 over FIG8_DRIVES), 1.24 at 4 dx (session 17: interpolated
+# linearly between the w tau = 6 runs 0.220 at 0.94 and 0.309 at 1.43; 0.220 / 0.281 / 0.288 /
+# 0.275 over FIG8_DRIVES, benchmarks/results_roller_slip_resolution_cpu.json). 2 dx (the small
+# scale's smoke run) keeps the 3 dx value: it was not refitted.
+ROLLER_FRICTION = {2: 0.94, 3: 0.94, 4: 1.24}
 MODEL_REDUCED = "reduced (drag-equivalent, jaxsph.reduced)"
 
 
@@ -213,6 +224,12 @@ class Runs:
         if key not in self._cache:
             self._cache[key] = self._run_single_roller(dict(setting))
         return self._cache[key]
+
+    def full_roller_setting(self) -> tuple:
+        """``FULL_ROLLER_SETTING`` with the contact friction refitted for this scale's roller
+        resolution (``ROLLER_FRICTION``)."""
+        zeta = ROLLER_FRICTION[self.scale.roller_n_radius]
+        return tuple((k, zeta if k == "wall_friction" else v) for k, v in FULL_ROLLER_SETTING)
 
     def say(self, msg):
         if self.progress:
@@ -529,7 +546,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
             Row("radius of the peak", "~0.7 mm", f"{1e3 * rp:.3f} mm", MODEL_REDUCED),
             Row("phi_R of this run (is it a vortex?)", "~1", f"{mean_phi:+.3f}", MODEL_REDUCED),
             ]
-    base = dict(FULL_ROLLER_SETTING)
+    base = dict(runs.full_roller_setting())
     curve = []
     for wt, lam in FIG8_DRIVES:
         sr = runs.single_roller(tuple({**base, "omega_tau": wt, "lam": lam}.items()))
@@ -543,7 +560,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
                         f"{res['turns_per_period']:.2f} turns/period)", MODEL_FULL + ", contact friction",
                         _verdict(sr, rolls and 0.2 <= res["speed_over_w_a"] <= 0.35,
                                  "criterion: 0.2-0.35, rolling (0.9-1.1 turns per period, >= 1 radius along "
-                                 "a Omega x z); zeta was set for 0.275 beforehand (FULL_ROLLER_SETTING)")))
+                                 "a Omega x z); zeta was set for 0.275 beforehand (ROLLER_FRICTION)")))
     smooth = runs.single_roller()
     rows.append(Row("same, smooth sphere (no contact friction, one roller, the scene default)", "0.25-0.3",
                     f"{smooth['res']['speed_over_w_a']:.3f} at w tau = {smooth['drive']['omega_tau']:g}",
@@ -552,7 +569,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
     return FigureResult("fig8", "Vortex azimuthal velocity profile; slipping factor", rows, [img], notes=[
         _describe(run), "Profile: colloid azimuthal velocities about each frame's centre of mass, pooled over "
         "the second half, 0.1 mm bins; the paper's profile is of the fluid (PIV / SPH).",
-        _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING with the first of "
+        _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING, zeta from ROLLER_FRICTION, with the first of "
         "FIG8_DRIVES; the other drives the same but for w tau and Lambda)",
         "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 3-9 (a 3x span, as 20-60 Hz) "
         "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
@@ -565,7 +582,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
-                     setting=dict(FULL_ROLLER_SETTING), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
+                     setting=dict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
                      smooth_slip_factor=smooth["res"]["slip_factor"]))
 
 
@@ -703,7 +720,7 @@ def _describe_roller(run) -> str:
 
 
 def fig4(runs: Runs, out_dir) -> FigureResult:
-    run = runs.single_roller(FULL_ROLLER_SETTING)
+    run = runs.single_roller(runs.full_roller_setting())
     res = run["res"]
     rolls = 0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
     rows = [Row("path: max lateral deviation from the start-end chord / chord", "close to a straight line",
@@ -722,7 +739,7 @@ def fig4(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig9(runs: Runs, out_dir) -> FigureResult:
-    run = runs.single_roller(FULL_ROLLER_SETTING)
+    run = runs.single_roller(runs.full_roller_setting())
     res = run["res"]
     rest = res["height_rest_over_a"]
     lift_max = res["height_max_over_a"] - rest
@@ -944,12 +961,12 @@ def _md_escape(s: str) -> str:
     return str(s).replace("|", "\\|")
 
 
-def write_report(out_dir, figure: str, scale_name: str, results: list, unavailable: dict, wall: float):
+def write_report(out_dir, figure: str, scale_name: str, results: list, unavailable: dict, wall: float, scale=None):
     lines = [f"# jaxsph reproduce {figure} (scale {scale_name})", "",
              "Wang, Canic, Kokot, Snezhko & Aranson, Phys. Rev. Fluids 4, 013701 (2019), beside this "
              "simulator's numbers. 'Model' says which model produced each number of ours. Nothing here is "
              "tuned to the paper's values; a criterion marked NOT met is a real disagreement.", "",
-             f"Scale: {scale_name} ({SCALES[scale_name]}); total wall time {wall:.1f} s.", ""]
+             f"Scale: {scale_name} ({scale or SCALES[scale_name]}); total wall time {wall:.1f} s.", ""]
     for res in results:
         lines += [f"## {res.name}: {res.title}", "", "| quantity | paper | ours | model | criterion |",
                   "|---|---|---|---|---|"]
@@ -978,9 +995,13 @@ def write_report(out_dir, figure: str, scale_name: str, results: list, unavailab
     return path
 
 
-def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, params=None, progress=False):
+def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, params=None, progress=False,
+              roller_resolution=None):
     """Run ``figure`` (a figure or group name) at ``scale``; returns the report path.
     progress: say on stderr what runs (``jaxsph reproduce`` sets it unless ``--quiet``).
+    roller_resolution: SPH spacings per radius of the full-model lone roller (fig4, fig8b, fig9a),
+    one of ``ROLLER_FRICTION``'s keys, replacing the scale's (2 small, 3 paper); the contact
+    friction zeta follows it (``ROLLER_FRICTION``).
 
     params: optional path of a ``jaxsph sweep`` config (kind = "rollers") whose [params]
     replace the Table II defaults of the reduced roller runs (e.g. the effective values of
@@ -993,6 +1014,13 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
         raise ConfigError(f"--seed {seed!r}: out of range; allowed: integers 0 ... 2^32 - 1")
     if scale not in SCALES:
         raise ConfigError(f"--scale: {scale!r} unknown; allowed: {', '.join(SCALES)}")
+    sc = SCALES[scale]
+    if roller_resolution is not None:
+        if isinstance(roller_resolution, bool) or roller_resolution not in ROLLER_FRICTION:
+            raise ConfigError(f"--roller-resolution {roller_resolution!r}: allowed: "
+                              f"{', '.join(map(str, ROLLER_FRICTION))} SPH spacings per roller radius (the "
+                              "resolutions with a fitted contact friction)")
+        sc = dataclasses.replace(sc, roller_n_radius=int(roller_resolution))
     if len(names) == 1 and names[0] in UNAVAILABLE:
         raise ConfigError(f"{names[0]}: not available yet: needs {UNAVAILABLE[names[0]]}")
     out_dir = out_dir or os.path.join("reproduce_out", figure.replace(",", "_"))
@@ -1005,7 +1033,7 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
         if roller_params.kind != "rollers":
             raise ConfigError(f"--params {params}: model.kind is {roller_params.kind!r}; the override is for "
                               "the reduced rollers (kind = \"rollers\")")
-    runs = Runs(SCALES[scale], seed=seed, roller_params=roller_params, params_source=str(params or ""),
+    runs = Runs(sc, seed=seed, roller_params=roller_params, params_source=str(params or ""),
                 progress=progress)
     t0 = time.perf_counter()
     results, missing = [], {}
@@ -1015,7 +1043,7 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
             continue
         runs.say(f"{name} ({scale} scale)")
         results.append(RUNNERS[name](runs, out_dir))
-    return write_report(out_dir, figure, scale, results, missing, time.perf_counter() - t0)
+    return write_report(out_dir, figure, scale, results, missing, time.perf_counter() - t0, scale=sc)
 
 
 # ============================================================================ CLI
@@ -1028,11 +1056,16 @@ def add_arguments(parser):
     parser.add_argument("--params", default=None, metavar="SWEEP.toml",
                         help="take the reduced rollers' [params] from a jaxsph sweep config (e.g. "
                              "calibrate/sweep_rollers_hydro.toml) instead of Table II; the report states them")
+    parser.add_argument("--roller-resolution", type=int, default=None, metavar="N",
+                        help="SPH spacings per radius of the full-model roller (fig4, fig8, fig9): "
+                             f"{', '.join(map(str, ROLLER_FRICTION))}; default: the scale's (2 small, 3 paper); "
+                             "the contact friction follows it (ROLLER_FRICTION)")
     parser.add_argument("--quiet", action="store_true", help="do not say on stderr what runs")
 
 
 def main(args) -> int:
-    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=not args.quiet)
+    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=not args.quiet,
+                     roller_resolution=args.roller_resolution)
     print(f"jaxsph reproduce {args.figure}: wrote {path}")
     with open(path, encoding="utf-8") as fh:
         for line in fh:
