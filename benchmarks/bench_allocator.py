@@ -12,7 +12,7 @@ Cases: ``roller_pair`` -- the full-model lone roller pair of fig8b (``scenes.rol
 the paper's 3D roller scene (``roller_ensemble``: 220 rollers, 40,768 particles); ``fluid_box`` --
 ``bench_fluid.py``'s stirred 3D periodic box (39,304 particles, fluid only, ``integrate.Simulator``).
 
-    python benchmarks/bench_allocator.py [--cases roller_pair,ensemble] [--rounds 2]
+    python benchmarks/bench_allocator.py [--cases roller_pair,ensemble,fluid_box] [--rounds 2]
         [--out benchmarks/results_allocator_cpu.json]
 """
 
