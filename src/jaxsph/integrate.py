@@ -173,7 +173,7 @@ class Simulator:
     """
 
     def __init__(self, static: Static, params: Params, dt: float, *, settings=None,
-                 max_reallocations: int = 5):
+                 max_reallocations: int = neighbors.MAX_REALLOCATIONS):
         self.static = static
         self.params = params
         self.dt = dt
@@ -237,8 +237,7 @@ class Simulator:
                     f"neighbour list still overflows after {tries - 1} reallocations in the chunk "
                     f"starting at step {int(state.step)}; particles are clumping (likely unstable run)",
                     int(state.step))
-            # more room: grow the capacity by 50 % of the current per-particle width each time
-            self.extra_capacity += max(8, nbrs.idx.shape[1] // 2)
+            self.extra_capacity = neighbors.grown_extra_capacity(nbrs, self.extra_capacity)
             self.n_reallocations += 1
             nbrs = self.allocate(state)
         first_bad = int(stats.first_bad)

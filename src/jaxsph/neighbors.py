@@ -121,6 +121,22 @@ def allocate(neighbor_fn: NeighborFn, r, extra_capacity=0):
     return neighbor_fn.allocate(r, extra_capacity=extra_capacity)
 
 
+# After an overflow the simulators reallocate with this much more room per particle, as a fraction
+# of the width of the list that overflowed (at least GROWTH_MIN slots), and redo the chunk.
+# The first list is already 1.25 x the fullest row at allocation; an overflow means a row has just
+# crossed that, so a small step is enough. A step of 1/2 the width, used until session 19, widened the
+# fig8b roller pair's list from 222 to 359 slots at its first overflow (step ~900), where rows
+# held ~200; every later step then ran 2-2.5x slower (benchmarks/bench_list_growth.py).
+GROWTH = 0.125
+GROWTH_MIN = 8
+MAX_REALLOCATIONS = 10  # per chunk; 1.125^10 = 3.2x the width before the run is called unstable
+
+
+def grown_extra_capacity(nbrs, extra_capacity: int) -> int:
+    """The extra capacity to reallocate with after ``nbrs`` overflowed (see ``GROWTH``)."""
+    return int(extra_capacity) + max(GROWTH_MIN, int(GROWTH * nbrs.idx.shape[1]))
+
+
 def update(nbrs, r):
     """Update inside a traced step; no gradient flows through the integer index array."""
     with _quiet_index_casts():

@@ -426,7 +426,8 @@ class CoupledSimulator:
     (e.g. the hydrodynamic torque), returned stacked by ``advance``.
     """
 
-    def __init__(self, static, bodies, params, ext, dt, *, record=None, max_reallocations=5):
+    def __init__(self, static, bodies, params, ext, dt, *, record=None,
+                 max_reallocations=neighbors.MAX_REALLOCATIONS):
         self.static, self.bodies, self.params, self.ext, self.dt = static, bodies, params, ext, dt
         self.neighbor_fn = neighbors.make_neighbor_fn(static, neighbors.default_settings(static))
         self.extra_capacity = 0
@@ -459,7 +460,7 @@ class CoupledSimulator:
                     raise UnstableRunError(f"coupled run went non-finite in the chunk starting at "
                                            f"step {int(cs.sim.step)}", int(cs.sim.step))
                 return out, nb, rec
-            self.extra_capacity += max(8, nbrs.idx.shape[1] // 2)
+            self.extra_capacity = neighbors.grown_extra_capacity(nbrs, self.extra_capacity)
             nbrs = self.allocate(cs)
         from jaxsph.errors import UnstableRunError
         raise UnstableRunError("neighbour list still overflows after reallocations", int(cs.sim.step))
