@@ -527,6 +527,14 @@ def fig7(runs: Runs, out_dir) -> FigureResult:
                                *(_describe(runs.rollers(p)) for p in runs.roller_phases)], numbers=numbers)
 
 
+def _drift_note(res) -> str:
+    """', last period 0.383 (+22 % on the one before)' when the slip is still drifting by more than 5 %."""
+    chg = res.get("speed_change_last_period")
+    if chg is None or abs(chg) <= 0.05:
+        return ""
+    return f"; last period {res['speed_over_w_a_per_period'][-1]:.3f}, {100 * chg:+.0f} % on the one before: not settled"
+
+
 def fig8(runs: Runs, out_dir) -> FigureResult:
     from jaxsph import observables as obs
 
@@ -557,7 +565,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
                           turns_per_period=res["turns_per_period"], rolls=rolls, run=sr))
         rows.append(Row(f"slipping factor V/(omega a), lone roller, w tau = {wt:g}, Lambda = {lam:g} (Fig. 8b)", "0.25-0.3 (20-60 Hz)",
                         f"{res['speed_over_w_a']:.3f} (V/(|Omega| a) = {res['slip_factor']:.3f}, "
-                        f"{res['turns_per_period']:.2f} turns/period)", MODEL_FULL + ", contact friction",
+                        f"{res['turns_per_period']:.2f} turns/period{_drift_note(res)})", MODEL_FULL + ", contact friction",
                         _verdict(sr, rolls and 0.2 <= res["speed_over_w_a"] <= 0.35,
                                  "criterion: 0.2-0.35, rolling (0.9-1.1 turns per period, >= 1 radius along "
                                  "a Omega x z); zeta was set for 0.275 beforehand (ROLLER_FRICTION)")))

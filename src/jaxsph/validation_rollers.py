@@ -264,11 +264,14 @@ def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_d
     ends = [int(np.searchsorted(t, k * period - 1e-9 * period)) for k in range(n_per + 1)]
     v_per = [float(np.linalg.norm(R[j, :2] - R[i, :2]) / max(t[j] - t[i], 1e-300) / (w * radius))
              for i, j in zip(ends[:-1], [min(e, len(t) - 1) for e in ends[1:]])]
+    # is the slip still drifting? the last whole period's speed against the one before it
+    drift = (v_per[-1] - v_per[-2]) / max(v_per[-1], 1e-300) if n_per - skip_periods >= 2 else None
     return dict(lateral_deviation=deviation, distance=dist, turns_per_period=om_abs / w,
                 slip_factor=v_abs / max(om_abs * radius, 1e-300), speed_over_w_a=v_abs / (w * radius),
                 speed=v_abs, omega_mean=om_mean.tolist(), direction_cos_vs_no_slip_rolling=cos_roll,
                 heading_error_deg=heading_err, height_rest_over_a=s_rest / radius,
-                height_mean_over_a_per_period=s_per, speed_over_w_a_per_period=v_per, height_max_over_a=float(s.max()),
+                height_mean_over_a_per_period=s_per, speed_over_w_a_per_period=v_per, speed_change_last_period=drift,
+                height_max_over_a=float(s.max()),
                 height_min_over_a=float(s.min()), window_periods=[skip_periods, n_per])
 
 
