@@ -473,6 +473,29 @@ def test_roller_speed_is_reported_period_by_period():
     assert abs(steady["speed_change_last_period"]) < 1e-9 and _drift_note(steady) == ""
 
 
+def test_pair_closest_approach_uses_the_minimum_image_and_flags_a_met_pair():
+    """Two rollers on parallel lanes 1.5 a apart across the periodic y side (at y = 0.25 and 8.75 in
+    a 10-wide cell), running opposite ways along x in a 6-wide cell, meet head on at t = 1.5:
+    the closest approach is 1.5 a (minimum image), and the report row says the pair met."""
+    from jaxsph.reproduce import _drift_note
+    from jaxsph.validation_rollers import pair_closest_approach
+
+    t = np.linspace(0.0, 3.0, 3001)
+    box = (6.0, 10.0, 5.0)
+    R0 = np.column_stack([np.mod(t, 6.0), np.full_like(t, 0.25), np.ones_like(t)])
+    R1 = np.column_stack([np.mod(3.0 - t, 6.0), np.full_like(t, 8.75), np.ones_like(t)])
+    per = pair_closest_approach(t, R0, R1, period=1.0, radius=1.0, box=box)
+    assert len(per) == 3
+    assert per[1] == pytest.approx(1.5, abs=2e-3)  # they pass at t = 1.5
+    # at the period ends t = 1 and 2 they are 1 a apart along x: sqrt(1 + 1.5^2) a
+    assert per[0] == pytest.approx(math.sqrt(3.25), abs=2e-3) and per[2] == pytest.approx(math.sqrt(3.25), abs=2e-3)
+    note = _drift_note({"pair_closest_approach_over_a_per_period": per, "window_periods": [1, 3]})
+    assert "came within 1.50 a" in note
+    apart = pair_closest_approach(t, R0, R1 + np.array([0.0, -3.5, 0.0]), period=1.0, radius=1.0, box=box)
+    assert min(apart) == pytest.approx(5.0, abs=1e-9)  # lanes 5 a apart never meet
+    assert _drift_note({"pair_closest_approach_over_a_per_period": apart, "window_periods": [1, 3]}) == ""
+
+
 @pytest.mark.parametrize("drive", ["spin_held", "translate"])
 def test_wall_rolling_reference_adds_the_contact_friction_that_friction_forces_exerts(drive, x64):
     """The reference's friction terms (+zeta on f_tt and f_tr per 6 pi mu a, +3/4 zeta on f_rr per

@@ -257,14 +257,18 @@ class Runs:
         self.say(f"{label}: {int(scene.static.n)} particles, {n_steps} steps")
         t0 = time.perf_counter()
         with progress_named(label if self.progress else None):
-            cs, (t, R, om, _) = VR.run_roller(scene, n_steps, dt)
+            cs, (t, R_all, om, _) = VR.run_roller(scene, n_steps, dt, index=None)
         wall = time.perf_counter() - t0
         self.say(f"{label}: done in {wall:.0f} s")
-        R = VR.unwrap_track(R, scene.static.box)  # a fast roller crosses the periodic cell
+        om = om[:, 0]
+        R = VR.unwrap_track(R_all[:, 0], scene.static.box)  # a fast roller crosses the periodic cell
         R0 = np.asarray(scene.state.colloids.R[0], np.float64)
         z_wall = float(scene.ext.wall.z)
         res = VR.analyse_roller(t, R, om, R0, period=period, radius=1.0, z_wall=z_wall, s_rest=float(R0[2]) - z_wall,
                                 heading_deg=a["heading"], skip_periods=1)
+        if R_all.shape[1] > 1:
+            res["pair_closest_approach_over_a_per_period"] = VR.pair_closest_approach(
+                t, R_all[:, 0], R_all[:, 1], period=period, radius=1.0, box=scene.static.box)
         parts = cs.sim.particles
         fluid = np.asarray(parts.kind) == S.FLUID
         return dict(kind="single_roller", t=t, R=R, omega=om, R0=R0, z_wall=z_wall, period=period, drive=dict(drv),
@@ -527,12 +531,22 @@ def fig7(runs: Runs, out_dir) -> FigureResult:
                                *(_describe(runs.rollers(p)) for p in runs.roller_phases)], numbers=numbers)
 
 
+PAIR_APPROACH_WARN = 3.0  # radii: closer than this in the window, the pair cell's rollers interact
+
+
 def _drift_note(res) -> str:
-    """', last period 0.383 (+22 % on the one before)' when the slip is still drifting by more than 5 %."""
+    """What makes a lone-roller slip doubtful, for its report row: the slip still drifting by more than
+    5 % from the second-last to the last whole period, or the pair cell's two rollers coming within
+    PAIR_APPROACH_WARN radii of each other in the analysis window (periods after the first)."""
+    out = ""
     chg = res.get("speed_change_last_period")
-    if chg is None or abs(chg) <= 0.05:
-        return ""
-    return f"; last period {res['speed_over_w_a_per_period'][-1]:.3f}, {100 * chg:+.0f} % on the one before: not settled"
+    if chg is not None and abs(chg) > 0.05:
+        out += f"; last period {res['speed_over_w_a_per_period'][-1]:.3f}, {100 * chg:+.0f} % on the one before: not settled"
+    approach = res.get("pair_closest_approach_over_a_per_period") or []
+    skip = (res.get("window_periods") or [1])[0]
+    if approach[skip:] and min(approach[skip:]) < PAIR_APPROACH_WARN:
+        out += f"; the pair's rollers came within {min(approach[skip:]):.2f} a of each other: not a lone roller"
+    return out
 
 
 def fig8(runs: Runs, out_dir) -> FigureResult:

@@ -236,6 +236,19 @@ def unwrap_track(R, box):
     return R
 
 
+def pair_closest_approach(t, R0, R1, *, period, radius, box):
+    """Per whole period, the smallest centre distance / radius of the two rollers of a pair cell
+    (minimum image across the periodic x and y of ``box``). Below 2 the spheres overlap; much
+    above 2 and the pair still interacts through the fluid, so a lone-roller slip read where this
+    is small is not a lone roller's."""
+    d = np.asarray(R0, np.float64) - np.asarray(R1, np.float64)
+    L = np.asarray(box, np.float64)[:2]
+    d[:, :2] -= L * np.round(d[:, :2] / L)
+    dist = np.linalg.norm(d, axis=1) / radius
+    n_per = int(math.floor(t[-1] / period + 1e-9))
+    return [float(dist[(t > k * period) & (t <= (k + 1) * period)].min()) for k in range(n_per)]
+
+
 def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_deg, skip_periods=1, box=None):
     """Straightness, turns per period, slip factors and heights from a recorded roller track
     (unwrapped across the periodic box first when ``box`` is given)."""
@@ -300,7 +313,9 @@ def single_roller(**overrides):
     if a["pair"]:  # the mirror pair (scene option): both rollers' numbers, and the scored ones at their worst
         res = {**res, "lateral_deviation": max(r["lateral_deviation"] for r in per)}
         extra = dict(pair_slip_factor=[r["slip_factor"] for r in per],
-                     pair_speed_over_w_a=[r["speed_over_w_a"] for r in per])
+                     pair_speed_over_w_a=[r["speed_over_w_a"] for r in per],
+                     pair_closest_approach_over_a_per_period=pair_closest_approach(
+                         t, R[:, 0], R[:, 1], period=period, radius=1.0, box=sc.static.box))
     from jaxsph import state as S
 
     fluid = np.asarray(cs.sim.particles.kind) == S.FLUID
