@@ -62,7 +62,7 @@ def main():
     if sim.extra_capacity == 0:
         sys.exit(f"no overflow within --max-steps {a.max_steps}; nothing to compare")
     extras = {"half_width (until session 19)": max(8, width0 // 2), f"current ({neighbors.GROWTH:g} of the width)":
-              neighbors.grown_extra_capacity(types_ns(width0), 0)}
+              neighbors.grown_extra_capacity(width0, 0)}
 
     variants = {}
     for name, extra in extras.items():
@@ -92,15 +92,6 @@ def main():
           "speedup_current_over_half_width_per_round": ratios, "speedup_median": statistics.median(ratios),
           "positions_max_abs_diff": float(np.abs(old.pop("r") - new.pop("r")).max()),
           "variants": variants}, a.out)
-
-
-def types_ns(width):
-    """A stand-in list of the given width for ``grown_extra_capacity`` (it reads ``idx.shape`` only)."""
-    import types
-
-    import numpy as np
-
-    return types.SimpleNamespace(idx=np.zeros((1, width), np.int32))
 
 
 if __name__ == "__main__":

@@ -114,10 +114,8 @@ def test_unknown_rebuild_is_refused():
 
 def test_overflow_growth_is_an_eighth_of_the_width_with_a_floor():
     # the 3 dx roller pair's list: 222 slots; the rule used until session 19 gave +111 (359 wide)
-    wide = types.SimpleNamespace(idx=np.zeros((10, 222), np.int32))
-    assert neighbors.grown_extra_capacity(wide, 0) == 27
-    assert neighbors.grown_extra_capacity(wide, 27) == 54  # extra capacity accumulates
-    narrow = types.SimpleNamespace(idx=np.zeros((10, 20), np.int32))
-    assert neighbors.grown_extra_capacity(narrow, 0) == neighbors.GROWTH_MIN
+    assert neighbors.grown_extra_capacity(222, 0) == 27
+    assert neighbors.grown_extra_capacity(222, 27) == 54  # extra capacity accumulates
+    assert neighbors.grown_extra_capacity(20, 0) == neighbors.GROWTH_MIN
     # enough reallocations to reach 3x the width before a run is called unstable
     assert (1 + neighbors.GROWTH) ** neighbors.MAX_REALLOCATIONS > 3.0

@@ -465,19 +465,19 @@ def test_roller_speed_is_reported_period_by_period():
     np.testing.assert_allclose(res["speed_over_w_a"], 3.0 / (2 * math.pi), rtol=1e-9)
     # still drifting: the last period (4) is 1/4 faster than the one before (3)
     assert res["speed_change_last_period"] == pytest.approx(0.25, rel=1e-9)
-    from jaxsph.reproduce import _drift_note
+    from jaxsph.reproduce import _slip_caveats
 
-    assert "+25 % on the one before: not settled" in _drift_note(res)
+    assert "+25 % on the one before: not settled" in _slip_caveats(res)
     steady = analyse_roller(t, np.column_stack([t, 0 * t, 0 * t + 1.1]), om, R[0], period=1.0, radius=1.0,
                             z_wall=0.0, s_rest=1.1, heading_deg=0.0)
-    assert abs(steady["speed_change_last_period"]) < 1e-9 and _drift_note(steady) == ""
+    assert abs(steady["speed_change_last_period"]) < 1e-9 and _slip_caveats(steady) == ""
 
 
 def test_pair_closest_approach_uses_the_minimum_image_and_flags_a_met_pair():
     """Two rollers on parallel lanes 1.5 a apart across the periodic y side (at y = 0.25 and 8.75 in
     a 10-wide cell), running opposite ways along x in a 6-wide cell, meet head on at t = 1.5:
     the closest approach is 1.5 a (minimum image), and the report row says the pair met."""
-    from jaxsph.reproduce import _drift_note
+    from jaxsph.reproduce import _slip_caveats
     from jaxsph.validation_rollers import pair_closest_approach
 
     t = np.linspace(0.0, 3.0, 3001)
@@ -489,11 +489,11 @@ def test_pair_closest_approach_uses_the_minimum_image_and_flags_a_met_pair():
     assert per[1] == pytest.approx(1.5, abs=2e-3)  # they pass at t = 1.5
     # at the period ends t = 1 and 2 they are 1 a apart along x: sqrt(1 + 1.5^2) a
     assert per[0] == pytest.approx(math.sqrt(3.25), abs=2e-3) and per[2] == pytest.approx(math.sqrt(3.25), abs=2e-3)
-    note = _drift_note({"pair_closest_approach_over_a_per_period": per, "window_periods": [1, 3]})
+    note = _slip_caveats({"pair_closest_approach_over_a_per_period": per, "window_periods": [1, 3]})
     assert "came within 1.50 a" in note
     apart = pair_closest_approach(t, R0, R1 + np.array([0.0, -3.5, 0.0]), period=1.0, radius=1.0, box=box)
     assert min(apart) == pytest.approx(5.0, abs=1e-9)  # lanes 5 a apart never meet
-    assert _drift_note({"pair_closest_approach_over_a_per_period": apart, "window_periods": [1, 3]}) == ""
+    assert _slip_caveats({"pair_closest_approach_over_a_per_period": apart, "window_periods": [1, 3]}) == ""
 
 
 @pytest.mark.parametrize("drive", ["spin_held", "translate"])

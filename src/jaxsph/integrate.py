@@ -237,7 +237,7 @@ class Simulator:
                     f"neighbour list still overflows after {tries - 1} reallocations in the chunk "
                     f"starting at step {int(state.step)}; particles are clumping (likely unstable run)",
                     int(state.step))
-            self.extra_capacity = neighbors.grown_extra_capacity(nbrs, self.extra_capacity)
+            self.extra_capacity = neighbors.grown_extra_capacity(nbrs.idx.shape[1], self.extra_capacity)
             self.n_reallocations += 1
             nbrs = self.allocate(state)
         first_bad = int(stats.first_bad)

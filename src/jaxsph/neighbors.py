@@ -133,9 +133,9 @@ GROWTH_MIN = 8
 MAX_REALLOCATIONS = 10  # per chunk; 1.125^10 = 3.2x the width before the run is called unstable
 
 
-def grown_extra_capacity(nbrs, extra_capacity: int) -> int:
-    """The extra capacity to reallocate with after ``nbrs`` overflowed (see ``GROWTH``)."""
-    return int(extra_capacity) + max(GROWTH_MIN, int(GROWTH * nbrs.idx.shape[1]))
+def grown_extra_capacity(width: int, extra_capacity: int) -> int:
+    """The extra capacity to reallocate with after a list ``width`` slots wide overflowed (see ``GROWTH``)."""
+    return int(extra_capacity) + max(GROWTH_MIN, int(GROWTH * width))
 
 
 def update(nbrs, r):

@@ -534,7 +534,7 @@ def fig7(runs: Runs, out_dir) -> FigureResult:
 PAIR_APPROACH_WARN = 3.0  # radii: closer than this in the window, the pair cell's rollers interact
 
 
-def _drift_note(res) -> str:
+def _slip_caveats(res) -> str:
     """What makes a lone-roller slip doubtful, for its report row: the slip still drifting by more than
     5 % from the second-last to the last whole period, or the pair cell's two rollers coming within
     PAIR_APPROACH_WARN radii of each other in the analysis window (periods after the first)."""
@@ -579,7 +579,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
                           turns_per_period=res["turns_per_period"], rolls=rolls, run=sr))
         rows.append(Row(f"slipping factor V/(omega a), lone roller, w tau = {wt:g}, Lambda = {lam:g} (Fig. 8b)", "0.25-0.3 (20-60 Hz)",
                         f"{res['speed_over_w_a']:.3f} (V/(|Omega| a) = {res['slip_factor']:.3f}, "
-                        f"{res['turns_per_period']:.2f} turns/period{_drift_note(res)})", MODEL_FULL + ", contact friction",
+                        f"{res['turns_per_period']:.2f} turns/period{_slip_caveats(res)})", MODEL_FULL + ", contact friction",
                         _verdict(sr, rolls and 0.2 <= res["speed_over_w_a"] <= 0.35,
                                  "criterion: 0.2-0.35, rolling (0.9-1.1 turns per period, >= 1 radius along "
                                  "a Omega x z); zeta was set for 0.275 beforehand (ROLLER_FRICTION)")))

@@ -460,7 +460,7 @@ class CoupledSimulator:
                     raise UnstableRunError(f"coupled run went non-finite in the chunk starting at "
                                            f"step {int(cs.sim.step)}", int(cs.sim.step))
                 return out, nb, rec
-            self.extra_capacity = neighbors.grown_extra_capacity(nbrs, self.extra_capacity)
+            self.extra_capacity = neighbors.grown_extra_capacity(nbrs.idx.shape[1], self.extra_capacity)
             nbrs = self.allocate(cs)
         from jaxsph.errors import UnstableRunError
         raise UnstableRunError("neighbour list still overflows after reallocations", int(cs.sim.step))

@@ -229,11 +229,20 @@ def unwrap_track(R, box):
     """A recorded centre track (n, 3) made continuous across the periodic x and y of ``box``
     (the minimum-image step between frames; frames must be closer than half a box apart)."""
     R = np.array(R, np.float64)
-    L = np.asarray(box, np.float64)[:2]
-    d = np.diff(R[:, :2], axis=0)
-    d -= L * np.round(d / L)
-    R[1:, :2] = R[0, :2] + np.cumsum(d, axis=0)
+    R[1:, :2] = R[0, :2] + np.cumsum(_min_image_xy(np.diff(R[:, :2], axis=0), box), axis=0)
     return R
+
+
+def _min_image_xy(d, box):
+    """In-plane separations d (..., 2) folded to the nearest periodic image of ``box``'s x and y."""
+    L = np.asarray(box, np.float64)[:2]
+    return d - L * np.round(d / L)
+
+
+def _whole_periods(t, period):
+    """Boolean masks of the samples in each whole period (k period, (k + 1) period]."""
+    n_per = int(math.floor(t[-1] / period + 1e-9))
+    return [(t > k * period) & (t <= (k + 1) * period) for k in range(n_per)]
 
 
 def pair_closest_approach(t, R0, R1, *, period, radius, box):
@@ -242,11 +251,9 @@ def pair_closest_approach(t, R0, R1, *, period, radius, box):
     above 2 and the pair still interacts through the fluid, so a lone-roller slip read where this
     is small is not a lone roller's."""
     d = np.asarray(R0, np.float64) - np.asarray(R1, np.float64)
-    L = np.asarray(box, np.float64)[:2]
-    d[:, :2] -= L * np.round(d[:, :2] / L)
+    d[:, :2] = _min_image_xy(d[:, :2], box)
     dist = np.linalg.norm(d, axis=1) / radius
-    n_per = int(math.floor(t[-1] / period + 1e-9))
-    return [float(dist[(t > k * period) & (t <= (k + 1) * period)].min()) for k in range(n_per)]
+    return [float(dist[m].min()) for m in _whole_periods(t, period)]
 
 
 def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_deg, skip_periods=1, box=None):
@@ -272,8 +279,8 @@ def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_d
     h = math.radians(heading_deg)
     heading_err = math.degrees(math.acos(min(1.0, abs(float(u @ [math.cos(h), math.sin(h)])))))
     s = (R[:, 2] - z_wall) / radius
-    n_per = int(math.floor(t[-1] / period + 1e-9))
-    s_per = [float(s[(t > k * period) & (t <= (k + 1) * period)].mean()) for k in range(n_per)]
+    s_per = [float(s[m].mean()) for m in _whole_periods(t, period)]
+    n_per = len(s_per)
     ends = [int(np.searchsorted(t, k * period - 1e-9 * period)) for k in range(n_per + 1)]
     v_per = [float(np.linalg.norm(R[j, :2] - R[i, :2]) / max(t[j] - t[i], 1e-300) / (w * radius))
              for i, j in zip(ends[:-1], [min(e, len(t) - 1) for e in ends[1:]])]
