@@ -382,6 +382,36 @@ def test_contact_friction_dissipates_vanishes_for_rolling_and_scales_with_the_lo
     assert float(jnp.abs(F2).max()) == 0 and float(jnp.abs(T2).max()) == 0
 
 
+def test_friction_load_cap_holds_the_factor_below_the_rest_load_and_lets_it_fade(x64):
+    """friction_load_max = 1: below the rest height s_f the factor stays 1 (the sinking roller's
+    friction does not grow), above it the factor (s_f/s)^25 fades as without the cap; the time
+    step's damping coefficient uses the same capped factor; bad caps are one-line ConfigErrors."""
+    free, capped = _friction_wall(), contact.make_wall(0.0, 10.0, h_res=1.0, lubrication="film", friction=0.7,
+                                                       friction_height=1.1, friction_load_max=1.0)
+    s = np.array([1.0, 1.05, 1.1, 1.15, 1.3])
+    f_free = np.asarray(contact.friction_load_factor(jnp.asarray(s), free))
+    f_cap = np.asarray(contact.friction_load_factor(jnp.asarray(s), capped))
+    np.testing.assert_allclose(f_free, (1.1 / s) ** 25, rtol=1e-12)
+    np.testing.assert_allclose(f_cap, np.minimum((1.1 / s) ** 25, 1.0), rtol=1e-12)
+    assert f_free[0] > 10 and f_cap[0] == 1.0 and f_cap[-1] < 0.02
+    R = jnp.asarray([[0.0, 0.0, 1.02]])  # a sunk roller sliding along x: capped brake = the rest-load brake
+    F_free, _ = contact.friction_forces(R, jnp.asarray([[1.0, 0.0, 0.0]]), jnp.zeros((1, 3)), 1.0, free, 1.0)
+    F_cap, _ = contact.friction_forces(R, jnp.asarray([[1.0, 0.0, 0.0]]), jnp.zeros((1, 3)), 1.0, capped, 1.0)
+    np.testing.assert_allclose(-float(F_cap[0, 0]), 0.7 * 6 * math.pi, rtol=1e-12)
+    np.testing.assert_allclose(float(F_free[0, 0] / F_cap[0, 0]), (1.1 / 1.02) ** 25, rtol=1e-10)
+    np.testing.assert_allclose(contact.friction_coefficients(1.02, 1.0, capped, 1.0)[0], 0.7 * 6 * math.pi,
+                               rtol=1e-12)
+    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, wall_friction=0.7,
+                                    friction_load_max=1.0)
+    assert float(sc.ext.wall.friction_load_max) == 1.0
+    assert roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5,
+                                      wall_friction=0.7).ext.wall.friction_load_max is None
+    for bad in (0.5, float("inf"), "x"):
+        with pytest.raises(ConfigError, match="friction_load_max") as e:
+            contact.make_wall(0.0, 10.0, friction=0.7, friction_height=1.1, friction_load_max=bad)
+        assert "\n" not in str(e.value)
+
+
 def test_friction_for_slip_inverts_the_quasi_steady_rolling_speed():
     """(f_tr + zeta) / (f_tt + zeta) = slip with the exact gap resistances; at the rest gap
     zeta = 0.698 for slip 0.275 (f_tt 2.281, f_tr 0.1216); slips outside (smooth value, 1) refused."""

@@ -177,6 +177,7 @@ class Wall(NamedTuple):
     stokes: object = None
     friction: object = None  # zeta of the contact friction (module docstring, 3.); None = off
     friction_height: object = None  # s_f [m]: height where the friction's load factor is 1
+    friction_load_max: object = None  # largest load factor (module docstring, 3.); None = no cap
     z_top: object = None  # optional lid plane [m]: the same contact push, downward (no film, no friction)
 
 
@@ -188,11 +189,13 @@ FILM_H_RES = 1.0  # default h_res / a of the 'film' model in the roller scenes: 
 
 
 def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=None, friction=0.0,
-              friction_height=None, z_top=None):
+              friction_height=None, z_top=None, friction_load_max=None):
     """lubrication: False/'off', True/'film' or 'stokes' (``LUBRICATION_MODELS``); with 'stokes'
     pass the colloid radius so that h_res <= STOKES_GAP_MAX a can be checked. friction: zeta >= 0
     of the contact friction (0 = off, the default); with zeta > 0, friction_height s_f > 0 [m]
-    (module docstring, 3.). z_top: the lid plane [m] (``Wall``), above z; None = no lid contact."""
+    (module docstring, 3.); friction_load_max: None (the load factor follows the contact load) or a
+    number >= 1, the largest load factor (1: the friction never exceeds its value at the rest load).
+    z_top: the lid plane [m] (``Wall``), above z; None = no lid contact."""
     from jaxsph.errors import ConfigError
 
     def _number(x):
@@ -209,6 +212,10 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
         raise ConfigError(f"contact wall friction_height = {friction_height!r}: with friction > 0 the reference "
                           "height s_f must be a finite length > 0 (the contact rest height of the colloid centre)")
 
+    cap = None if friction_load_max is None else _number(friction_load_max)
+    if friction_load_max is not None and (cap is None or not (math.isfinite(cap) and cap >= 1.0)):
+        raise ConfigError(f"contact wall friction_load_max = {friction_load_max!r}: the largest load factor of the "
+                          "contact friction must be a finite number >= 1 (1 = never above the rest load), or None")
     if not (math.isfinite(z) and math.isfinite(f_contact) and f_contact >= 0):
         raise ConfigError(f"contact wall z = {z!r}, f_contact = {f_contact!r}: must be finite, f_contact >= 0")
     model = {False: "off", True: "film"}.get(lubrication, lubrication) if isinstance(lubrication, bool) \
@@ -225,11 +232,13 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
                           f"{STOKES_GAP_MAX} a = {STOKES_GAP_MAX * radius:g} (its tabulated range)")
     dtype = dtype or jnp.zeros(()).dtype
     f = lambda x: jnp.asarray(x, dtype)
-    fr = (f(zeta), f(s_f)) if zeta > 0 else (None, None)  # off: no leaves, the graph of a wall without it
+    # off: no leaves, the graph of a wall without it
+    fr = (f(zeta), f(s_f), None if cap is None else f(cap)) if zeta > 0 else (None, None, None)
     if z_top is not None and not (isinstance(z_top, (int, float)) and math.isfinite(z_top) and z_top > z):
         raise ConfigError(f"contact wall z_top = {z_top!r}: the lid plane must be a finite height above the "
                           f"wall plane z = {z:g}")
-    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), *fr, None if z_top is None else f(z_top))
+    return Wall(f(z), f(f_contact), f(h_res), f(on), f(stokes), fr[0], fr[1], fr[2],
+                None if z_top is None else f(z_top))
 
 
 # Exact Stokes resistance of a sphere moving parallel to a plane wall, at gap delta / a (the
@@ -346,11 +355,18 @@ def friction_forces(R, V, omega, radius, wall: Wall, mu, power: int = POWER):
     a = jnp.broadcast_to(radius, R.shape[:1])
     s = jnp.maximum(wall_gap_height(R, wall), 1e-3 * a)
     n = jnp.zeros((3,), R.dtype).at[2].set(1.0)
-    gamma = wall.friction * 6.0 * jnp.pi * mu * a * (wall.friction_height / s) ** (power + 1)
+    gamma = wall.friction * 6.0 * jnp.pi * mu * a * friction_load_factor(s, wall, power)
     v_c = V.at[:, 2].set(0.0) - a[:, None] * jnp.cross(omega, n)
     F = -gamma[:, None] * v_c
     T = jnp.cross(-a[:, None] * n, F)
     return F, T
+
+
+def friction_load_factor(s, wall: Wall, power: int = POWER):
+    """The contact friction's load factor (s_f / s)^(p + 1) at centre height s [m], at most
+    ``wall.friction_load_max`` where that is set (module docstring, 3.)."""
+    factor = (wall.friction_height / s) ** (power + 1)
+    return factor if wall.friction_load_max is None else jnp.minimum(factor, wall.friction_load_max)
 
 
 def friction_coefficients(s, radius, wall: Wall, mu, power: int = POWER):
@@ -358,7 +374,7 @@ def friction_coefficients(s, radius, wall: Wall, mu, power: int = POWER):
     for the time step: gamma and a^2 gamma (0, 0 when off)."""
     if wall.friction is None:
         return 0.0, 0.0
-    gamma = float(wall.friction) * 6 * math.pi * mu * radius * (float(wall.friction_height) / s) ** (power + 1)
+    gamma = float(wall.friction) * 6 * math.pi * mu * radius * float(friction_load_factor(s, wall, power))
     return gamma, radius**2 * gamma
 
 

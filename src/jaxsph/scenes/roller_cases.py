@@ -96,7 +96,8 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
-                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False):
+                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False,
+                  friction_load_max=None):
     dim = 3
     periodic = (True, True, False)
     if with_colloids:
@@ -134,7 +135,7 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     # the contact friction's load factor is 1 at the rest height (contact docstring, 3.)
     wall = contact.make_wall(pad, contact_ratio * weight, h_res=h_res_m, lubrication=model, radius=radius,
                              dtype=dtype, friction=wall_friction, friction_height=s_eq,
-                             z_top=pad + H if lid_contact else None)
+                             z_top=pad + H if lid_contact else None, friction_load_max=friction_load_max)
     # rigid's confinement -2 kappa (R - centre) acts on all three components: centred at the rest
     # height it adds a weak vertical spring 2 kappa (vs the contact stiffness 25 f_c / a)
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis="z", steric=True, kappa=kappa,
@@ -171,7 +172,7 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                   tilt: float = 45.0, heading: float = 30.0, g: float = 1.0, contact_ratio: float = 10.0,
                   c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
                   h_res: float = 0.0, wall_friction: float = 0.0, pair: bool = False, kernel: str = "quintic",
-                  h_factor: float = 0.0, dtype: str = "float32") -> rigid.ColloidScene:
+                  h_factor: float = 0.0, dtype: str = "float32", friction_load_max=None) -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
@@ -180,7 +181,9 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     inner region up to h_res = a; 'stokes'; 'off' (or False)); h_res in units of a (h_res = 1/n_radius
     is the first version's film up to dx). wall_friction: zeta of the optional contact friction with the
     substrate (``contact`` docstring, 3.; 0 = off, the default), load factor 1 at the rest height;
-    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip.
+    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip. friction_load_max:
+    the largest load factor of that friction (None = it follows the contact load; 1 = never above
+    its value at the rest load, ``contact`` docstring, 3.).
     pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
     (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
     rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
@@ -215,7 +218,7 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                          dx=dx, H=nz * dx, centres=centres, radius=a, moments=mvec, rho0=rho0, nu=nu, c0=c0, g=g,
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
                          kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
-                         wall_friction=wall_friction)
+                         wall_friction=wall_friction, friction_load_max=friction_load_max)
 
 
 def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int = 7, radius_dx: float = 1.5,
@@ -223,7 +226,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                     g: float = 1.0, contact_ratio: float = 10.0, kappa: float = 1.0, dipole_ratio: float = 0.23,
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
                     with_colloids: bool = True, wall_friction: float = 0.0, lid_contact: bool = True,
-                    dtype: str = "float32"):
+                    dtype: str = "float32", friction_load_max=None):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -235,7 +238,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     dipole_ratio = mu0 m / (4 pi d^3 B0) (2e-5 emu, d = 120 um, 50 Oe: 0.23); the steric
     scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
     the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
-    wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off).
+    wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off);
+    friction_load_max: its largest load factor (as ``single_roller``).
     lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
     pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
     the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
@@ -283,7 +287,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          cutoff=cutoff, dx=dx, H=n_height * dx, centres=centres, radius=a, moments=mom, rho0=rho0,
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
-                         wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True)
+                         wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True,
+                         friction_load_max=friction_load_max)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
