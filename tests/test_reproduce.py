@@ -71,6 +71,30 @@ def test_roller_resolution_picks_the_friction_fitted_there():
     assert dict(RP.Runs(RP.SCALES["small"]).full_roller_setting()) == base
 
 
+def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_apart():
+    """FULL_ROLLER_SETTING's scene: contact friction whose load factor is capped at 1 (the rest
+    load), the moments tilted towards +x and -x (heading 0: rolling along x), the two rollers'
+    lanes box_y = 5 a apart, so straight tracks never come closer than 5 a (at the scene default
+    heading 30 deg the periodic lanes pass 1.33 a apart); the paper scale leaves 5 of its 10
+    periods out of the means."""
+    from jaxsph import validation_rollers as VR
+    from jaxsph.scenes import roller_cases
+
+    sc = roller_cases.single_roller(n_radius=2, **dict(RP.FULL_ROLLER_SETTING))
+    assert float(sc.ext.wall.friction_load_max) == 1.0
+    np.testing.assert_allclose(float(sc.ext.wall.friction), 0.94, rtol=1e-6)
+    m = np.asarray(sc.bodies.moment_body)
+    assert abs(m[0, 1]) < 1e-6 * abs(m[0, 0]) and m[0, 0] * m[1, 0] < 0
+    R0 = np.asarray(sc.state.colloids.R, np.float64)
+    np.testing.assert_allclose(abs(R0[1, 1] - R0[0, 1]), 5.0, rtol=1e-6)
+    t = np.linspace(0.0, 4.0, 401)
+    tracks = [R0[k] + np.outer(t, [(-1) ** k * 2.0, 0.0, 0.0]) for k in range(2)]
+    approach = VR.pair_closest_approach(t, *tracks, period=1.0, radius=1.0, box=sc.static.box)
+    assert min(approach) > 4.99
+    paper = RP.SCALES["paper"]
+    assert paper.roller_periods == 10 and paper.roller_skip_periods == 5
+
+
 def test_params_file_replaces_the_roller_parameters():
     """--params: the roller phases are built from the sweep config's [params] at the phase's
     (f, H0), one n_sub for all phases (one compilation), and the report line names them."""

@@ -40,8 +40,9 @@ calibration, not a prediction); fig3 keeps Table I. The full model (fig4, fig8b,
 nondimensional drive (Lambda = m B0/(I w^2) = 2) chosen so that a lone roller
 rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where the moment
 only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
-(``contact`` docstring, 3.) whose zeta sets the slip, a pair turned 180 deg about z (no belt
-flow in the periodic cell), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
+(``contact`` docstring, 3.) whose zeta sets the slip and whose load factor is capped at the rest
+load, a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
+5 a apart), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
 (``FIG8_DRIVES``: Lambda = 4 at w tau = 3, where 2 loses the field) for the slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
@@ -66,8 +67,8 @@ Scales (``SCALES``): ``small`` (48 rollers over 800 periods, 48 spinners over 10
 steps per period,
 ~1-2 min on 2 cores for the reduced figures; the full-model roller at 2 spacings per radius
 over 3 periods, ~1-3 min a run, five runs for fig8) and ``paper`` (220 rollers over 2000 periods, 540 spinners over
-2000 periods, the paper's counts; the full-model roller at 3 spacings per radius over 6
-periods; many hours on 2 cores: the reduced pair sums are O(N^2) per rotational sub-step). Each roller phase
+2000 periods, the paper's counts; the full-model roller at 3 spacings per radius over 10
+periods, the first 5 left out of its means as the spin-up; many hours on 2 cores: the reduced pair sums are O(N^2) per rotational sub-step). Each roller phase
 is simulated once per invocation and shared by the figures that use it.
 """
 
@@ -100,12 +101,19 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # fig8b repeats it at each (w tau, Lambda) of FIG8_DRIVES for alpha_s against frequency over a 3x
 # span, as the paper's 20-60 Hz: Lambda = 2 except at w tau = 3, where Lambda = 4 keeps the field
 # (Lambda w tau = 12, as at w tau = 6; Lambda = 3 instead of 2 at w tau = 4 moved the slip by -4 %).
+# The friction's load factor is capped at 1 (contact docstring, 3.: friction_load_max): the model's
+# SPH pushes the fast roller down (1.4 W at w tau = 6, 2.7 W at 9 after 7-10 periods, growing), and a
+# friction that follows that load raised the settled slip to 0.45 / 0.60 at w tau = 6 / 9; capped, the
+# 10-period slips are 0.29-0.30 / 0.27-0.28 (benchmarks/results_roller_slip_resolution_cpu.json).
+# heading 0: the pair's lanes are 5 a apart (at the scene default 30 deg its periodic lanes pass 1.33 a
+# apart and the rollers meet from the third period on).
 # zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
 # solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
 # (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
 # 0.078 f_tt (the smooth lone roller's slip); the exact-resistance guess
 # (contact.friction_for_slip) would be 0.70.
-FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("pair", True), ("box_z", 5.0), ("omega_tau", 4.0), ("lam", 2.0))
+FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("friction_load_max", 1.0), ("pair", True), ("box_z", 5.0),
+                       ("heading", 0.0), ("omega_tau", 4.0), ("lam", 2.0))
 FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
 # zeta of the contact friction at each resolution of the full-model roller (SPH spacings per radius,
 # ``--roller-resolution``), each fixed for a slip of 0.275 at that resolution with the lid at 5 a:
@@ -127,13 +135,14 @@ class Scale:
     spinner_frames_per_period: int = 8  # frames per period (period means of the spin)
     spinner_steps_per_period: int = 320  # spinners: resolves their (underdamped) contacts, see reduced.spinners_scene
     roller_n_radius: int = 2  # full-model single roller: SPH spacings per colloid radius
-    roller_periods: float = 3.0  # field periods of the full-model single roller (the first 1 skipped)
+    roller_periods: float = 3.0  # field periods of the full-model single roller
+    roller_skip_periods: int = 1  # ... of which the first ones are the spin-up, left out of the means
 
 
 SCALES = {
     "small": Scale(rollers_n=48, rollers_periods=800, spinners_n=48, spinners_periods=100),
     "paper": Scale(rollers_n=220, rollers_periods=2000, spinners_n=540, spinners_periods=2000,
-                   roller_n_radius=3, roller_periods=6.0),
+                   roller_n_radius=3, roller_periods=10.0, roller_skip_periods=5),
 }
 
 # figures that need the full SPH model with colloids: what is missing
@@ -265,7 +274,7 @@ class Runs:
         R0 = np.asarray(scene.state.colloids.R[0], np.float64)
         z_wall = float(scene.ext.wall.z)
         res = VR.analyse_roller(t, R, om, R0, period=period, radius=1.0, z_wall=z_wall, s_rest=float(R0[2]) - z_wall,
-                                heading_deg=a["heading"], skip_periods=1)
+                                heading_deg=a["heading"], skip_periods=self.scale.roller_skip_periods)
         if R_all.shape[1] > 1:
             res["pair_closest_approach_over_a_per_period"] = VR.pair_closest_approach(
                 t, R_all[:, 0], R_all[:, 1], period=period, radius=1.0, box=scene.static.box)
@@ -276,6 +285,7 @@ class Runs:
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
                     R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
+                    friction_load_max=a["friction_load_max"],
                     pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]), unstable_at=None)
 
     def _roller_model(self, f, h0):
@@ -733,9 +743,12 @@ def _describe_roller(run) -> str:
             f"radius, {run['n_particles']} particles, drive Lambda = m B0/(I w^2) = {d['lam']:g}, w tau = "
             f"{d['omega_tau']:g} (f = {d['freq']:.3f}, chosen so that a lone roller rolls; the paper's 60 um "
             f"roller in water at 40 Hz has Lambda = 136, w tau = 0.54), "
-            + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting), " if run["wall_friction"] else
+            + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting"
+               + (f", load factor at most {run['friction_load_max']:g}" if run.get("friction_load_max") else "")
+               + "), " if run["wall_friction"] else
                "no contact friction, ")
             + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
+            + f"heading {run['heading']:g} deg, "
             + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run["box"], run["box"][2])
             + f"{run['n_steps']} steps of dt = {run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); "
             f"wall {run['wall']:.1f} s")
