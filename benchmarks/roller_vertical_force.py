@@ -1,15 +1,20 @@
 """Vertical force budget of the full-model lone roller, per field period (a physics measurement).
 
-    python benchmarks/roller_vertical_force.py [--omega-tau 6] [--friction 0.94] [--n-radius 2]
-        [--periods 4] [--box-z 3] [--out FILE.json]
+    python benchmarks/roller_vertical_force.py [--omega-tau 6] [--lam 2] [--friction 0.94]
+        [--friction-load-max 1] [--n-radius 2] [--periods 4] [--box-x 6] [--box-z 3] [--heading 30]
+        [--out FILE.json]
 
 Runs ``scenes.roller_cases.single_roller(pair=True)`` (two rollers turned 180 deg about z, no
 belt flow) and prints, per period, the mean height s/a of roller 0, the mean vertical SPH
 hydrodynamic force on it over the buoyant weight W, the mean wall contact push over W, and the
 mean in-plane speed over w a; and, at the end of each period, the fluid under roller 0 (the
 region below its centre within one radius of its axis, outside the sphere): the number of fluid
-particles there and their mean density over rho0, against the start. Behind the "sinks instead
-of lifting" finding in the ``validation_rollers`` docstring.
+particles there and their mean density over rho0, against the start. At the end: the fluid's mean
+velocity along roller 0's rolling direction in its half of the cell (|y - y_0| < box_y / 2, the
+pair cell being 2 box_y wide), per 1 a band of height, over w a (how much the periodic lane of
+the roller and its images box_x ahead and behind is entrained). Behind the "sinks instead of
+lifting" finding in the ``validation_rollers`` docstring and the capped friction load of
+``contact`` (3.).
 """
 
 from __future__ import annotations
@@ -34,6 +39,12 @@ def main():
     ap.add_argument("--n-radius", type=int, default=2)
     ap.add_argument("--periods", type=int, default=4)
     ap.add_argument("--box-z", type=float, default=3.0, help="height of the lid above the bottom wall [a]")
+    ap.add_argument("--box-x", type=float, default=6.0, help="cell length along x [a]")
+    ap.add_argument("--heading", type=float, default=30.0, help="initial moment heading [deg from x]; 0: the "
+                    "pair rolls along x in lanes 5 a apart")
+    ap.add_argument("--lam", type=float, default=2.0, help="Lambda = m B0 / (I w^2)")
+    ap.add_argument("--friction-load-max", type=float, default=None,
+                    help="cap on the friction's load factor (1: never above the rest load); default none")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
@@ -41,8 +52,9 @@ def main():
     from jaxsph import contact, rigid
 
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
-                                    box_z=a.box_z)
-    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=a.omega_tau, b0=1.0)
+                                    box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
+                                    friction_load_max=a.friction_load_max)
+    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=a.lam, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]
     n = int(math.ceil(a.periods * period / dt))
@@ -69,9 +81,10 @@ def main():
                          contact_push_over_W=push / weight,
                          speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0),
                          **under[k + 1]))
-    _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, wall_friction=a.friction,
-                      n_radius=a.n_radius, box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
-                      **_report.machine()), a.out)
+    _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, lam=a.lam, wall_friction=a.friction,
+                      friction_load_max=a.friction_load_max, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
+                      box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
+                      lane_fluid_speed_over_w_a=_lane_flow(cs, sc.static, drv["omega"], z), **_report.machine()), a.out)
 
 
 def _fluid_under(state, static):
@@ -88,6 +101,27 @@ def _fluid_under(state, static):
     d[:, :2] -= box[:2] * np.round(d[:, :2] / box[:2])
     sel = fluid & (d[:, 2] < 0) & (np.hypot(d[:, 0], d[:, 1]) < 1.0) & (np.linalg.norm(d, axis=1) > 1.0)
     return dict(fluid_under_count=int(sel.sum()), fluid_under_rho=float(rho[sel].mean()) if sel.any() else None)
+
+
+def _lane_flow(state, static, omega, z_wall):
+    """Mean fluid velocity along roller 0's in-plane velocity, over w a (a = 1), in its half of the
+    pair cell, per 1 a band of height above the bottom wall ("0-1 a", ...) and over the whole lane."""
+    from jaxsph import state as S
+
+    P = state.sim.particles
+    r, v = np.asarray(P.r, np.float64), np.asarray(P.v, np.float64)
+    fluid = np.asarray(P.kind) == S.FLUID
+    c, V = (np.asarray(x[0], np.float64) for x in (state.colloids.R, state.colloids.V))
+    e = V[:2] / max(np.linalg.norm(V[:2]), 1e-30)
+    box = np.asarray(static.box, np.float64)
+    dy = r[:, 1] - c[1]
+    dy -= box[1] * np.round(dy / box[1])
+    lane = fluid & (np.abs(dy) < box[1] / 4)
+    u = v[:, :2] @ e / omega
+    h = r[:, 2] - z_wall
+    out = {f"{k}-{k + 1} a": float(u[lane & (h >= k) & (h < k + 1)].mean()) for k in range(int(np.ceil(h[lane].max())))
+           if np.any(lane & (h >= k) & (h < k + 1))}
+    return dict(out, lane=float(u[lane].mean()), roller=float(np.linalg.norm(V[:2]) / omega))
 
 
 if __name__ == "__main__":

@@ -122,14 +122,16 @@ The choice made here (two parts)
    Those are means over periods 2-5. Run for 10 periods (3 dx, zeta 0.94, lid 5 a, heading 0 so
    that the pair's lanes stay 5 a apart) the fast roller keeps sinking, because the SPH's vertical
    force on it turns downward and grows: per buoyant weight W, -0.26 W in period 2 and -1.40 W in
-   period 10 at w tau = 6 (height 1.058 a, load factor 2.5), and the slip climbs to 0.45 at w tau = 6 and 0.60 at 9
-   without settling. (The paper reports lift at high frequency, not sinking; the model's flow is at
-   Re = w a^2 / nu = 1.7 w tau = 10-15; whether this force is the fluid's inertia or the SPH next
-   to the unresolved gap was not found.) ``Wall.friction_load_max`` = 1 caps the load factor at
-   the rest load: the friction still fades when the sphere lifts, but does not follow a load
-   above its weight. Capped, the same runs settle: V / (w a) = 0.297 / 0.278 in period 10 at
-   w tau = 6 / 9 (1.4 % / 0.4 % on period 9) although the roller still sinks (1.067 / 1.036 a).
-   ``reproduce.FULL_ROLLER_SETTING`` uses the cap.
+   period 10 at w tau = 6 (height 1.058 a, load factor 2.5), and the slip climbs to 0.45 at
+   w tau = 6 and 0.60 at 9 by period 9 without settling. (The paper reports lift at high
+   frequency, not sinking; the model's flow is at Re = w a^2 / nu = 1.7 w tau = 10-15; whether
+   this force is the fluid's inertia or the SPH next to the unresolved gap was not found.)
+   ``Wall.friction_load_max`` = 1 caps the load factor at the rest load: the friction still fades
+   when the sphere lifts, but does not follow a load above its weight. Capped, the same runs settle: V / (w a) = 0.297 / 0.278 in period 9 (the
+   last whole one) at w tau = 6 / 9, 1.4 % / 0.4 % on period 8, although the roller still sinks
+   (1.067 / 1.036 a). Over the 3x span the capped slip (mean of periods 6-9) is 0.309 / 0.304 /
+   0.293 / 0.274 at w tau = 3 (Lambda 4) / 4 / 6 / 9, within 13 % of flat
+   (``validation_rollers`` docstring). ``reproduce.FULL_ROLLER_SETTING`` uses the cap.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)

@@ -178,6 +178,33 @@ target. The stronger friction lets the fast roller sink further (1.049 a at w ta
 falling), so the w tau = 9 slip is not stationary after 5 periods.
 ``reproduce.FIG8_DRIVES`` runs w tau = 3, 4, 6 and 9 (at the scale's resolution: 3 dx at paper
 scale).
+
+**Settled slip with the friction's load factor capped** (2026-12-22, session 20; same file, rows
+with ``session`` 20). Those 5-period numbers are not settled: over 10 periods at 3 dx, zeta 0.94,
+lid 5 a, heading 0 (the pair's lanes 5 a apart; at 30 deg they pass 1.33 a apart and the rollers
+meet), the SPH's vertical force on the roller turns downward and keeps growing (per buoyant weight
+W: -0.26 W in period 2, -1.40 W in period 10 at w tau = 6), the roller sinks, the contact load and
+with it the friction grow, and V/(w a) climbs to 0.447 at w tau = 6 and 0.596 at 9 by period 9.
+With ``friction_load_max = 1`` (``contact``, 3.: the friction never above its rest-load value)
+the same runs settle (V/(w a) per period 1-9, roller 0; its partner agrees within 0.01):
+
+| w tau | Lambda | V/(w a), periods 1-9 | mean 6-9 | last on previous | height / a, period 9 | turns/period |
+|---|---|---|---|---|---|---|
+| 3 | 4 | 0.048 0.082 0.257 0.292 0.297 0.312 0.306 0.318 0.301 | **0.309** | -5.5 % | 1.091 | 0.98 |
+| 4 | 2 | 0.061 0.238 0.276 0.297 0.304 0.304 0.304 0.305 0.304 | **0.304** | -0.1 % | 1.083 | 1.01 |
+| 6 | 2 | 0.052 0.194 0.248 0.273 0.285 0.291 0.294 0.293 0.297 | **0.293** | +1.3 % | 1.067 | 1.00 |
+| 9 | 2 | 0.041 0.144 0.208 0.241 0.258 0.269 0.273 0.277 0.278 | **0.274** | +0.3 % | 1.036 | 1.00 |
+| 9, cell 12 a long | 2 | 0.038 0.107 0.140 0.190 0.218 0.234 0.251 0.255 0.252 | **0.248** | -0.9 % | 1.051 | 1.00 |
+
+So capped, the settled slip is inside 0.2-0.35 at every drive of the 3x span and within 13 % of
+flat, falling slightly with frequency (lateral deviation below 0.6 %, 15-18 min a run). zeta was
+not refitted for the cap. The roller still sinks (to 1.036 a at w tau = 9) and the downward SPH
+force is still there (-2.7 W by period 7 at w tau = 9, -0.25 to -0.35 W over periods 7-10 at 4);
+only its effect on the friction is cut. The periodic lane matters: the roller follows its own
+images box_x = 6 a ahead, and after 10 periods the fluid in its half of the cell moves with it at
+0.116 w a on average (0.17-0.19 w a at 1-3 a above the wall, ~60 % of the roller's speed; w tau = 3
+and 4). In a cell 12 a long (images 12 a apart) that lane flow halves (0.062 w a) and the w tau = 9
+slip is 9 % lower (0.248 against 0.274), so the level carries a cell-size error of that order.
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
