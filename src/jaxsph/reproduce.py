@@ -102,7 +102,7 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # span, as the paper's 20-60 Hz: Lambda = 2 except at w tau = 3, where Lambda = 4 keeps the field
 # (Lambda w tau = 12, as at w tau = 6; Lambda = 3 instead of 2 at w tau = 4 moved the slip by -4 %).
 # The friction's load factor is capped at 1 (contact docstring, 3.: friction_load_max): the model's
-# SPH pushes the fast roller down (1.4 W at w tau = 6, 2.7 W at 9 after 7-10 periods, growing), and a
+# SPH pushes the fast roller down (1.4 W at w tau = 6 and 3.5 W at 9 in period 10, growing), and a
 # friction that follows that load raised the settled slip to 0.45 / 0.60 at w tau = 6 / 9; capped, the
 # 10-period slips are 0.29-0.30 / 0.27-0.28 (benchmarks/results_roller_slip_resolution_cpu.json).
 # heading 0: the pair's lanes are 5 a apart (at the scene default 30 deg its periodic lanes pass 1.33 a

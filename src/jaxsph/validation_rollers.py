@@ -199,8 +199,8 @@ the same runs settle (V/(w a) per period 1-9, roller 0; its partner agrees withi
 So capped, the settled slip is inside 0.2-0.35 at every drive of the 3x span and within 13 % of
 flat, falling slightly with frequency (lateral deviation below 0.6 %, 15-18 min a run). zeta was
 not refitted for the cap. The roller still sinks (to 1.036 a at w tau = 9) and the downward SPH
-force is still there (-2.7 W by period 7 at w tau = 9, -0.25 to -0.35 W over periods 7-10 at 4);
-only its effect on the friction is cut. The periodic lane matters: the roller follows its own
+force is still there (-2.9 W in period 7 and -3.5 W in period 10 at w tau = 9, -0.25 to -0.35 W
+over periods 7-10 at 4); only its effect on the friction is cut. The periodic lane matters: the roller follows its own
 images box_x = 6 a ahead, and after 10 periods the fluid in its half of the cell moves with it at
 0.116 w a on average (0.17-0.19 w a at 1-3 a above the wall, ~60 % of the roller's speed; w tau = 3
 and 4). In a cell 12 a long (images 12 a apart) that lane flow halves (0.062 w a) and the w tau = 9
