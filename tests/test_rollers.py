@@ -493,11 +493,11 @@ def test_roller_speed_is_reported_period_by_period():
     res = analyse_roller(t, R, om, R[0], period=1.0, radius=1.0, z_wall=0.0, s_rest=1.1, heading_deg=0.0)
     np.testing.assert_allclose(res["speed_over_w_a_per_period"], np.arange(1, 5) / (2 * math.pi), rtol=1e-9)
     np.testing.assert_allclose(res["speed_over_w_a"], 3.0 / (2 * math.pi), rtol=1e-9)
-    # still drifting: the last period (4) is 1/4 faster than the one before (3)
-    assert res["speed_change_last_period"] == pytest.approx(0.25, rel=1e-9)
+    # still drifting: the last period (4) is 1/3 faster than the one before (3)
+    assert res["speed_change_last_period"] == pytest.approx(1.0 / 3.0, rel=1e-9)
     from jaxsph.reproduce import _slip_caveats
 
-    assert "+25 % on the one before: not settled" in _slip_caveats(res)
+    assert "+33 % on the one before: not settled" in _slip_caveats(res)
     steady = analyse_roller(t, np.column_stack([t, 0 * t, 0 * t + 1.1]), om, R[0], period=1.0, radius=1.0,
                             z_wall=0.0, s_rest=1.1, heading_deg=0.0)
     assert abs(steady["speed_change_last_period"]) < 1e-9 and _slip_caveats(steady) == ""

@@ -190,7 +190,7 @@ the same runs settle (V/(w a) per period 1-9, roller 0; its partner agrees withi
 
 | w tau | Lambda | V/(w a), periods 1-9 | mean 6-9 | last on previous | height / a, period 9 | turns/period |
 |---|---|---|---|---|---|---|
-| 3 | 4 | 0.048 0.082 0.257 0.292 0.297 0.312 0.306 0.318 0.301 | **0.309** | -5.5 % | 1.091 | 0.98 |
+| 3 | 4 | 0.048 0.082 0.257 0.292 0.297 0.312 0.306 0.318 0.301 | **0.309** | -5.3 % | 1.091 | 0.98 |
 | 4 | 2 | 0.061 0.238 0.276 0.297 0.304 0.304 0.304 0.305 0.304 | **0.304** | -0.1 % | 1.083 | 1.01 |
 | 6 | 2 | 0.052 0.194 0.248 0.273 0.285 0.291 0.294 0.293 0.297 | **0.293** | +1.3 % | 1.067 | 1.00 |
 | 9 | 2 | 0.041 0.144 0.208 0.241 0.258 0.269 0.273 0.277 0.278 | **0.274** | +0.3 % | 1.036 | 1.00 |
@@ -200,10 +200,10 @@ So capped, the settled slip is inside 0.2-0.35 at every drive of the 3x span and
 flat, falling slightly with frequency (lateral deviation below 0.6 %, 15-18 min a run). zeta was
 not refitted for the cap. The roller still sinks (to 1.036 a at w tau = 9) and the downward SPH
 force is still there (-2.9 W in period 7 and -3.5 W in period 10 at w tau = 9, -0.25 to -0.35 W
-over periods 7-10 at 4); only its effect on the friction is cut. The periodic lane matters: the roller follows its own
-images box_x = 6 a ahead, and after 10 periods the fluid in its half of the cell moves with it at
-0.116 w a on average (0.17-0.19 w a at 1-3 a above the wall, ~60 % of the roller's speed; w tau = 3
-and 4). In a cell 12 a long (images 12 a apart) that lane flow halves (0.062 w a) and the w tau = 9
+over periods 7-10 at 4); only its effect on the friction is cut. The periodic lane matters: the
+roller follows its own images box_x = 6 a ahead, and after 10 periods the fluid in its half of the
+cell moves with it at 0.116 w a on average (0.17-0.19 w a at 1-3 a above the wall, ~60 % of the
+roller's speed; w tau = 3 and 4). In a cell 12 a long (images 12 a apart) that lane flow halves (0.062 w a) and the w tau = 9
 slip is 9 % lower (0.248 against 0.274), so the level carries a cell-size error of that order.
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
@@ -312,7 +312,7 @@ def analyse_roller(t, R, omega, R0, *, period, radius, z_wall, s_rest, heading_d
     v_per = [float(np.linalg.norm(R[j, :2] - R[i, :2]) / max(t[j] - t[i], 1e-300) / (w * radius))
              for i, j in zip(ends[:-1], [min(e, len(t) - 1) for e in ends[1:]])]
     # is the slip still drifting? the last whole period's speed against the one before it
-    drift = (v_per[-1] - v_per[-2]) / max(v_per[-1], 1e-300) if n_per - skip_periods >= 2 else None
+    drift = (v_per[-1] - v_per[-2]) / max(v_per[-2], 1e-300) if n_per - skip_periods >= 2 else None
     return dict(lateral_deviation=deviation, distance=dist, turns_per_period=om_abs / w,
                 slip_factor=v_abs / max(om_abs * radius, 1e-300), speed_over_w_a=v_abs / (w * radius),
                 speed=v_abs, omega_mean=om_mean.tolist(), direction_cos_vs_no_slip_rolling=cos_roll,
