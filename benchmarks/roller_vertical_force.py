@@ -45,6 +45,8 @@ def main():
     ap.add_argument("--lam", type=float, default=2.0, help="Lambda = m B0 / (I w^2)")
     ap.add_argument("--friction-load-max", type=float, default=None,
                     help="cap on the friction's load factor (1: never above the rest load); default none")
+    ap.add_argument("--pressure-closure", action="store_true",
+                    help="drop the roller's response to the uniform part of the pressure (rigid docstring)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
@@ -53,7 +55,7 @@ def main():
 
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
                                     box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
-                                    friction_load_max=a.friction_load_max)
+                                    friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=a.lam, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]
@@ -62,12 +64,12 @@ def main():
     per_period = int(math.ceil(period / dt))
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt, record=rec)
     cs = sc.state
-    nbrs, parts, under, done = sim.allocate(cs), [], [_fluid_under(cs, sc.static)], 0
+    nbrs, parts, under, done = sim.allocate(cs), [], [_fluid_under(cs, sc.static, sc.params)], 0
     while done < n:  # period by period, so that the fluid under the roller can be looked at in between
         k = min(per_period, n - done)
         cs, nbrs, r = sim.advance(cs, nbrs, k)
         parts.append([np.asarray(x, np.float64) for x in r])
-        under.append(_fluid_under(cs, sc.static))
+        under.append(_fluid_under(cs, sc.static, sc.params))
         done += k
     t, R, Fh, V = (np.concatenate([p[i] for p in parts]) for i in range(4))
     weight = (8.9 - 1.0) * 4.0 / 3.0 * math.pi  # buoyant weight: a = rho0 = g = 1, density ratio 8.9
@@ -82,15 +84,18 @@ def main():
                          speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0),
                          **under[k + 1]))
     _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, lam=a.lam, wall_friction=a.friction,
-                      friction_load_max=a.friction_load_max, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
+                      friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
                       box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
                       lane_fluid_speed_over_w_a=_lane_flow(cs, sc.static, drv["omega"], z), **_report.machine()), a.out)
 
 
-def _fluid_under(state, static):
+def _fluid_under(state, static, params):
     """Fluid below roller 0's centre, within one radius (a = 1) of its vertical axis (minimum image
-    in x, y), outside the sphere: particle count and mean density over rho0 (= 1 in these units)."""
+    in x, y), outside the sphere: particle count and mean density over rho0 (= 1 in these units);
+    and the mean Tait pressure of the fluid within 2 a of its centre (the pressure level whose
+    missing gap share pushes it into the wall without ``pressure_closure``) and of all the fluid."""
     from jaxsph import state as S
+    from jaxsph.fluid import tait_pressure
 
     P = state.sim.particles
     r, rho = np.asarray(P.r, np.float64), np.asarray(P.rho, np.float64)
@@ -100,7 +105,10 @@ def _fluid_under(state, static):
     d = r - c
     d[:, :2] -= box[:2] * np.round(d[:, :2] / box[:2])
     sel = fluid & (d[:, 2] < 0) & (np.hypot(d[:, 0], d[:, 1]) < 1.0) & (np.linalg.norm(d, axis=1) > 1.0)
-    return dict(fluid_under_count=int(sel.sum()), fluid_under_rho=float(rho[sel].mean()) if sel.any() else None)
+    p = np.asarray(tait_pressure(P.rho, params), np.float64)
+    near = fluid & (np.linalg.norm(d, axis=1) < 2.0)
+    return dict(fluid_under_count=int(sel.sum()), fluid_under_rho=float(rho[sel].mean()) if sel.any() else None,
+                fluid_p_within_2a=float(p[near].mean()), fluid_p_mean=float(p[fluid].mean()))
 
 
 def _lane_flow(state, static, omega, z_wall):

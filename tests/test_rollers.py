@@ -570,3 +570,45 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
     turned = np.column_stack([(Lx - r[:, 0]) % Lx, (Ly - r[:, 1]) % Ly, r[:, 2]])
     key = lambda x: np.round(x, 4)[np.lexsort(np.round(x, 4).T)]
     np.testing.assert_allclose(key(turned), key(r), atol=2e-4)
+
+
+def _initial_hydro_force_z(sc):
+    """Vertical SPH force on each colloid of a scene's initial state (the coupled prime)."""
+    from jaxsph.validation_colloids import advance_recorded
+
+    _, (F,) = advance_recorded(sc, 1e-6, 1, lambda cs: (cs.colloids.f_hydro,))
+    return np.asarray(F[-1, :, 2])
+
+
+def test_pressure_closure_removes_the_push_of_a_uniform_pressure_into_the_wall():
+    """A uniform pressure exerts no net force on a closed body. No SPH fluid particle fits in the
+    rest gap under a sphere near the wall (0.096 a < dx), so the plain pair-force reaction pushes a
+    held sphere down by ~0.5 a^2 per unit of pressure; pressure_closure removes it (rigid docstring)."""
+    import dataclasses
+
+    sc = roller_cases.wall_rolling(n_radius=2, gap=0.096, drive="spin_held", omega=1e-6, box_x=8.0, box_y=4.0,
+                                   box_z=3.0, c_ratio=1e7, pair=False)
+    sc = sc._replace(params=sc.params._replace(p_background=jnp.asarray(1.0, sc.params.c0.dtype)))
+    plain = _initial_hydro_force_z(sc)
+    closed = _initial_hydro_force_z(sc._replace(static=dataclasses.replace(sc.static, pressure_closure=True)))
+    assert plain[0] < -0.2  # the artefact the closure is for (-0.53 a^2 at 3 dx)
+    assert abs(closed[0]) < 1e-3 * abs(plain[0])
+
+
+def test_pressure_closure_gives_a_buoyancy_that_does_not_depend_on_the_depth():
+    """Hydrostatic start of the lone roller: the vertical SPH force is the buoyancy rho g V (4.19 in
+    scene units). Without the closure the fluid missing from the gap takes its pressure share away,
+    so the force depends on the depth of the lid (3 dx: 2.39 at 5 a, 3.04 at 3 a); with it the
+    force is the same at both depths and within 15 % of rho g V (3.65; the gap's share of the
+    pressure gradient is what is left)."""
+    rho_g_v = 4.0 / 3.0 * math.pi
+    kw = dict(n_radius=3, box_x=4.0, box_y=4.0, heading=0.0)
+    plain = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, **kw))[0] for bz in (3.0, 5.0)}
+    closed = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, pressure_closure=True, **kw))[0]
+              for bz in (3.0, 5.0)}
+    assert plain[5.0] < 0.7 * rho_g_v and plain[3.0] - plain[5.0] > 0.1 * rho_g_v
+    assert abs(closed[3.0] - closed[5.0]) < 0.01 * rho_g_v
+    assert abs(closed[5.0] / rho_g_v - 1.0) < 0.15
+    with pytest.raises(ConfigError, match="pressure_closure") as e:
+        roller_cases.single_roller(pressure_closure="yes", **kw)
+    assert "\n" not in str(e.value)

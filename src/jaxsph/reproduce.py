@@ -117,10 +117,11 @@ FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("friction_load_max", 1.0), ("pa
 FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
 # zeta of the contact friction at each resolution of the full-model roller (SPH spacings per radius,
 # ``--roller-resolution``), each fixed for a slip of 0.275 at that resolution with the lid at 5 a:
-# 0.94 at 3 dx (above; 0.228-0.330 over FIG8_DRIVES), 1.24 at 4 dx (session 17: interpolated
-# linearly between the w tau = 6 runs 0.220 at 0.94 and 0.309 at 1.43; 0.220 / 0.281 / 0.288 /
-# 0.275 over FIG8_DRIVES, benchmarks/results_roller_slip_resolution_cpu.json). 2 dx (the small
-# scale's smoke run) keeps the 3 dx value: it was not refitted.
+# 0.94 at 3 dx (above; capped, heading 0, periods 6-9 of 10: 0.309 / 0.304 / 0.293 / 0.274 over
+# FIG8_DRIVES), 1.24 at 4 dx (session 17, uncapped, heading 30, 5-period means: interpolated linearly
+# between the w tau = 6 runs 0.220 at 0.94 and 0.309 at 1.43; 0.220 / 0.281 / 0.288 / 0.275 over
+# FIG8_DRIVES, benchmarks/results_roller_slip_resolution_cpu.json; not rerun with the cap). 2 dx (the
+# small scale's smoke run) keeps the 3 dx value: it was not refitted.
 ROLLER_FRICTION = {2: 0.94, 3: 0.94, 4: 1.24}
 MODEL_REDUCED = "reduced (drag-equivalent, jaxsph.reduced)"
 
@@ -606,11 +607,13 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 3-9 (a 3x span, as 20-60 Hz) "
         "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
         "lone roller over. "
-        "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its "
-        "dependence on the drive. Resolution: at a = 3 dx (paper scale) the slip rises ~1.45x over w tau = 3-9, "
-        "at a = 4 dx with the same zeta it is flat at 0.20-0.22 (0.195 / 0.220 / 0.211 at w tau = 3 / 6 / 9; "
-        "benchmarks/results_roller_slip_resolution_cpu.json): the rise is the coarse sphere's sinking. "
-        "With zeta refitted at 4 dx (1.24) it is 0.220 / 0.281 / 0.288 / 0.275 at w tau = 3 / 4 / 6 / 9. "
+        "The slip is set by the stated contact friction zeta and the cap on its load factor (calibrations); what the "
+        "model adds is its dependence on the drive. The model's SPH pushes the fast roller down (growing over the "
+        "run); a friction that followed that load gave a slip that kept rising with the drive (settled 0.43 at "
+        "w tau = 6 and 0.60 at 9 at a = 3 dx), with the cap it stays at 0.27-0.31 over w tau = 3-9 (10-period runs, "
+        "benchmarks/results_roller_slip_resolution_cpu.json). The roller's periodic lane carries fluid with it: in a "
+        "cell twice as long the w tau = 9 slip is 9 % lower. The 4 dx zeta (1.24) was fitted without the cap on "
+        "5-period means and has not been rerun with it. "
         + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],

@@ -67,6 +67,23 @@ Adami's ghost (0.79 V with the ghost above) at a = 4 dx, and a free disk in shea
 The force is the exact reaction of the pair forces on the fluid, so fluid + colloids conserve
 total linear momentum to round-off; angular momentum is not conserved by Morris viscosity
 (measured drift in ``validation_colloids``).
+
+Pressure closure (``Static.pressure_closure``, off by default; the roller scenes' option): a
+uniform pressure exerts no net force on a closed body, and the symmetric pair sum gives none
+either when the body's fluid neighbourhood is complete. Next to a wall (or another colloid) it
+is not: no fluid particle fits in the rest gap under a roller (0.096 a, below dx), so the
+pressure's share over the gap is missing and every unit of pressure pushes the sphere into the
+wall (-0.53 a^2 at 3 dx, measured on a held sphere). In the lone-roller scene the hydrostatic
+buoyancy then comes out 57 % of rho g V at 3 dx (the pressure grows with the depth of the lid:
+2.39 at 5 a, 3.04 at 3 a, against 4.19), and any rise of the fluid's mean pressure during a
+run (its density drifts up near a spinning sphere) pushes the roller down further. With the
+closure, each body's force and torque leave out the pair sum evaluated with one pressure p_ref
+for all its pairs, p_ref = the mean extrapolated pressure of its members that have fluid
+neighbours (the shell mean of a linear field is its centre value); the fluid's own forces are
+unchanged. A uniform pressure then gives no force (1e-7 of it), and the buoyancy no longer
+depends on the depth (3.65 at 3 dx, 87 % of rho g V; 69 % at 2 dx, 90 % at 4 dx; what is left is
+the gap's share of the hydrostatic gradient). The momentum it leaves out goes, physically, to
+the wall through the gap fluid; fluid + colloids then conserve momentum only up to it.
 """
 
 from __future__ import annotations
@@ -310,11 +327,28 @@ def make_coupled_terms(static: Static, bodies_nm: int):
         acc_rigid = jnp.sum(visc[..., None] * rot, axis=1)
         fj = f.mass[cs][:, None] * acc
         nc = bodies.mass.shape[0]
+        if static.pressure_closure:
+            fj = fj - _uniform_pressure_response(g, f, cs, bodies, nc)
         F = jax.ops.segment_sum(fj, bodies.member_of, nc)
         T = jax.ops.segment_sum(_cross(arm, fj - f.mass[cs][:, None] * acc_rigid), bodies.member_of, nc)
         return F, T
 
     return geometry, continuity, forces, hydro
+
+
+def _uniform_pressure_response(g, f, cs, bodies: Bodies, nc):
+    """(nm, D) force on each member from a pressure equal to its body's reference pressure
+    everywhere (module docstring, "Pressure closure"): the same symmetric pair sum as
+    ``momentum_rate``'s pressure term with p_i = p_j = p_ref of the body. p_ref is the mean
+    extrapolated pressure of the body's members that have fluid neighbours (the shell mean of a
+    linear field is its value at the centre)."""
+    rho_j = jnp.where(g.mask, gather(f.rho, g.j), 1.0)
+    unit = gather(f.mass, g.j) * ((1.0 / f.rho[cs] ** 2)[:, None] + 1.0 / rho_j**2)
+    per_unit_p = -jnp.sum(unit[..., None] * g.gw, axis=1)  # (nm, D) acceleration per unit pressure
+    wet = jnp.any(g.mask, axis=1).astype(f.p.dtype)
+    n_wet = jax.ops.segment_sum(wet, bodies.member_of, nc)
+    p_ref = jax.ops.segment_sum(wet * f.p[cs], bodies.member_of, nc) / jnp.maximum(n_wet, 1.0)
+    return f.mass[cs][:, None] * per_unit_p * p_ref[bodies.member_of][:, None]
 
 
 def _set_members(P, static, r_m, v_m):

@@ -89,6 +89,9 @@ class Static:
     density_bounds: tuple = (0.5, 1.5)  # allowed rho/rho0 range; outside is "unstable"
     density_diffusion: float = 0.0  # delta of delta-SPH (Molteni & Colagrossi); 0 = off
     shifting: float = 0.0  # particle-shifting coefficient beta (dr = -beta h^2 grad C); 0 = off
+    # colloids: drop each body's discrete response to the uniform part of the fluid pressure
+    # (rigid module docstring, "Pressure closure"); False = the plain pair-force reaction
+    pressure_closure: bool = False
     name: str = "custom"
 
     @property
