@@ -73,7 +73,7 @@ def test_roller_resolution_picks_the_friction_fitted_there():
 
 def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_apart():
     """FULL_ROLLER_SETTING's scene: contact friction whose load factor is capped at 1 (the rest
-    load), the moments tilted towards +x and -x (heading 0: rolling along x), the two rollers'
+    load), the pressure closure on, the moments tilted towards +x and -x (heading 0: rolling along x), the two rollers'
     lanes box_y = 5 a apart, so straight tracks never come closer than 5 a (at the scene default
     heading 30 deg the periodic lanes pass 1.33 a apart); the paper scale leaves 5 of its 10
     periods out of the means."""
@@ -81,7 +81,7 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
     from jaxsph.scenes import roller_cases
 
     sc = roller_cases.single_roller(n_radius=2, **dict(RP.FULL_ROLLER_SETTING))
-    assert float(sc.ext.wall.friction_load_max) == 1.0
+    assert float(sc.ext.wall.friction_load_max) == 1.0 and sc.static.pressure_closure is True
     np.testing.assert_allclose(float(sc.ext.wall.friction), 0.94, rtol=1e-6)
     m = np.asarray(sc.bodies.moment_body)
     assert abs(m[0, 1]) < 1e-6 * abs(m[0, 0]) and m[0, 0] * m[1, 0] < 0

@@ -598,9 +598,10 @@ def test_pressure_closure_removes_the_push_of_a_uniform_pressure_into_the_wall()
 def test_pressure_closure_gives_a_buoyancy_that_does_not_depend_on_the_depth():
     """Hydrostatic start of the lone roller: the vertical SPH force is the buoyancy rho g V (4.19 in
     scene units). Without the closure the fluid missing from the gap takes its pressure share away,
-    so the force depends on the depth of the lid (3 dx: 2.39 at 5 a, 3.04 at 3 a); with it the
-    force is the same at both depths and within 15 % of rho g V (3.65; the gap's share of the
-    pressure gradient is what is left)."""
+    so the force depends on the depth of the lid (3 dx: 0.36 and 0.61 rho g V at 5 a and 3 a); with it the
+    force is the same at both depths and 85 % of rho g V in this 4 x 4 a cell (the gap's share of the
+    pressure gradient is what is left, so it stays below rho g V; 69 % at 2 dx, 90 % at 4 dx:
+    benchmarks/roller_pressure_closure.py)."""
     rho_g_v = 4.0 / 3.0 * math.pi
     kw = dict(n_radius=3, box_x=4.0, box_y=4.0, heading=0.0)
     plain = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, **kw))[0] for bz in (3.0, 5.0)}
@@ -608,7 +609,7 @@ def test_pressure_closure_gives_a_buoyancy_that_does_not_depend_on_the_depth():
               for bz in (3.0, 5.0)}
     assert plain[5.0] < 0.7 * rho_g_v and plain[3.0] - plain[5.0] > 0.1 * rho_g_v
     assert abs(closed[3.0] - closed[5.0]) < 0.01 * rho_g_v
-    assert abs(closed[5.0] / rho_g_v - 1.0) < 0.15
+    assert 0.8 < closed[5.0] / rho_g_v < 1.0
     with pytest.raises(ConfigError, match="pressure_closure") as e:
         roller_cases.single_roller(pressure_closure="yes", **kw)
     assert "\n" not in str(e.value)

@@ -41,7 +41,8 @@ nondimensional drive (Lambda = m B0/(I w^2) = 2) chosen so that a lone roller
 rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where the moment
 only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
 (``contact`` docstring, 3.) whose zeta sets the slip and whose load factor is capped at the rest
-load, a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
+load, the pressure closure of ``rigid`` (the pressure's share over the gap, where no SPH fluid fits,
+is not read as a push into the wall), a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
 5 a apart), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
 (``FIG8_DRIVES``: Lambda = 4 at w tau = 3, where 2 loses the field) for the slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
@@ -107,13 +108,18 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # 10-period slips are 0.29-0.30 / 0.27-0.28 (benchmarks/results_roller_slip_resolution_cpu.json).
 # heading 0: the pair's lanes are 5 a apart (at the scene default 30 deg its periodic lanes pass 1.33 a
 # apart and the rollers meet from the third period on).
+# pressure_closure (rigid docstring, "Pressure closure"; session 21): that downward push was an SPH
+# artefact, the pressure's share over the gap where no fluid particle fits, grown with the fluid's
+# mean pressure (which drifts up over the run); with the closure the roller's buoyancy no longer
+# depends on the depth and the fast roller lifts (1.11-1.14 a at w tau = 9) instead of sinking, as
+# in the paper. The cap is kept (it binds only below the rest height); zeta was not refitted.
 # zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
 # solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
 # (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
 # 0.078 f_tt (the smooth lone roller's slip); the exact-resistance guess
 # (contact.friction_for_slip) would be 0.70.
 FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("friction_load_max", 1.0), ("pair", True), ("box_z", 5.0),
-                       ("heading", 0.0), ("omega_tau", 4.0), ("lam", 2.0))
+                       ("heading", 0.0), ("omega_tau", 4.0), ("lam", 2.0), ("pressure_closure", True))
 FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
 # zeta of the contact friction at each resolution of the full-model roller (SPH spacings per radius,
 # ``--roller-resolution``), each fixed for a slip of 0.275 at that resolution with the lid at 5 a:
@@ -286,7 +292,7 @@ class Runs:
                     dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
                     R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
-                    friction_load_max=a["friction_load_max"],
+                    friction_load_max=a["friction_load_max"], pressure_closure=bool(a["pressure_closure"]),
                     pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]), unstable_at=None)
 
     def _roller_model(self, f, h0):
@@ -607,13 +613,15 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "Fig. 8b's frequencies: the full model's drive is nondimensional; w tau = 3-9 (a 3x span, as 20-60 Hz) "
         "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
         "lone roller over. "
-        "The slip is set by the stated contact friction zeta and the cap on its load factor (calibrations); what the "
-        "model adds is its dependence on the drive. The model's SPH pushes the fast roller down (growing over the "
-        "run); a friction that followed that load gave a slip that kept rising with the drive (settled 0.43 at "
-        "w tau = 6 and 0.60 at 9 at a = 3 dx), with the cap it stays at 0.27-0.31 over w tau = 3-9 (10-period runs, "
-        "benchmarks/results_roller_slip_resolution_cpu.json). The roller's periodic lane carries fluid with it: in a "
-        "cell twice as long the w tau = 9 slip is 9 % lower. The 4 dx zeta (1.24) was fitted without the cap on "
-        "5-period means and has not been rerun with it. "
+        "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its dependence "
+        "on the drive. With the pressure closure the SPH lifts the roller a little (most at w tau = 9: 1.11-1.14 a), "
+        "as in the paper; 10-period runs at a = 3 dx give 0.289 / 0.297 / 0.290 / 0.220 at w tau = 3 / 4 / 6 / 9 "
+        "(periods 6-9; the w tau = 9 slip still rises 6 % a period: the lifted roller settles back; "
+        "benchmarks/results_roller_pressure_closure_cpu.json). Without the closure the pressure's share over the "
+        "gap pushed the roller down and a friction that followed that load gave 0.43 at w tau = 6 and 0.60 at 9; "
+        "the cap on the load factor (kept) was the earlier remedy. The roller's periodic lane carries fluid with "
+        "it: in a cell twice as long the w tau = 9 slip was 9 % lower. The 4 dx zeta (1.24) was fitted without "
+        "the cap or the closure on 5-period means and has not been rerun. "
         + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
@@ -750,6 +758,7 @@ def _describe_roller(run) -> str:
                + (f", load factor at most {run['friction_load_max']:g}" if run.get("friction_load_max") else "")
                + "), " if run["wall_friction"] else
                "no contact friction, ")
+            + ("pressure closure on (rigid docstring), " if run.get("pressure_closure") else "")
             + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
             + f"heading {run['heading']:g} deg, "
             + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run["box"], run["box"][2])

@@ -73,16 +73,21 @@ uniform pressure exerts no net force on a closed body, and the symmetric pair su
 either when the body's fluid neighbourhood is complete. Next to a wall (or another colloid) it
 is not: no fluid particle fits in the rest gap under a roller (0.096 a, below dx), so the
 pressure's share over the gap is missing and every unit of pressure pushes the sphere into the
-wall (-0.53 a^2 at 3 dx, measured on a held sphere). In the lone-roller scene the hydrostatic
-buoyancy then comes out 57 % of rho g V at 3 dx (the pressure grows with the depth of the lid:
-2.39 at 5 a, 3.04 at 3 a, against 4.19), and any rise of the fluid's mean pressure during a
-run (its density drifts up near a spinning sphere) pushes the roller down further. With the
+wall (-1.13 / -0.53 / -0.33 a^2 at 2 / 3 / 4 dx, measured on a held sphere). In the lone-roller
+scene the hydrostatic buoyancy then comes out 36-57 % of rho g V at 3 dx with the lid 5 a above
+the wall and 61-73 % with it at 3 a (the pressure at the roller grows with the depth; the range is
+two cells, 4 x 4 a and the 6 x 10 a pair cell), and any rise of the fluid's mean pressure during
+a run pushes the roller down further. The fluid's continuity density drifts up while the roller
+spins: in the lone-roller pair cell at w tau = 9 (3 dx, run with the closure) the mean fluid
+pressure goes from 2.5 (hydrostatic, scene units) to 189 after 10 periods (0.8 % of rho0 c0^2).
+At -0.53 a^2 per unit that is a push of -100 = -3.0 W, the size of the growing "downward SPH
+force" (-3.5 W in period 10) of the same run without the closure (validation_rollers docstring). With the
 closure, each body's force and torque leave out the pair sum evaluated with one pressure p_ref
 for all its pairs, p_ref = the mean extrapolated pressure of its members that have fluid
 neighbours (the shell mean of a linear field is its centre value); the fluid's own forces are
 unchanged. A uniform pressure then gives no force (1e-7 of it), and the buoyancy no longer
-depends on the depth (3.65 at 3 dx, 87 % of rho g V; 69 % at 2 dx, 90 % at 4 dx; what is left is
-the gap's share of the hydrostatic gradient). The momentum it leaves out goes, physically, to
+depends on the depth (85-87 % of rho g V at 3 dx; 69 % at 2 dx, 90 % at 4 dx; what is left is
+the gap's share of the hydrostatic gradient; benchmarks/roller_pressure_closure.py). The momentum it leaves out goes, physically, to
 the wall through the gap fluid; fluid + colloids then conserve momentum only up to it.
 """
 

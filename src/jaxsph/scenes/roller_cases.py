@@ -190,7 +190,8 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     its value at the rest load, ``contact`` docstring, 3.). pressure_closure: drop the roller's
     response to the uniform part of the fluid pressure (``rigid`` docstring, "Pressure closure": no
     fluid fits in the gap under the sphere, so without it a pressure offset pushes the roller into the
-    wall and the hydrostatic buoyancy comes out 57 % of rho g V at 3 dx; with it 87 %).
+    wall and the hydrostatic buoyancy comes out 36-57 % of rho g V at 3 dx with the lid at 5 a; with
+    it 85-87 %, whatever the depth).
     pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
     (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
     rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
