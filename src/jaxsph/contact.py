@@ -132,6 +132,13 @@ The choice made here (two parts)
    (1.067 / 1.036 a). Over the 3x span the capped slip (mean of periods 6-9) is 0.309 / 0.304 /
    0.293 / 0.274 at w tau = 3 (Lambda 4) / 4 / 6 / 9, within 13 % of flat
    (``validation_rollers`` docstring). ``reproduce.FULL_ROLLER_SETTING`` uses the cap.
+   The downward force was found (session 21) to be the SPH's, not the fluid's: no fluid particle
+   fits in the rest gap, so the pressure's share over the gap is missing and the fluid's pressure
+   level (hydrostatic, plus a drift of the continuity density over the run) pushes the sphere
+   into the wall. ``rigid``'s pressure closure (scene option ``pressure_closure``, in
+   ``FULL_ROLLER_SETTING`` now) removes that push: the roller then lifts (1.11-1.14 a at w tau = 9)
+   and the slip over periods 6-9 is 0.289 / 0.297 / 0.290 / 0.220 at w tau = 3 / 4 / 6 / 9, the
+   cap hardly binding.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)

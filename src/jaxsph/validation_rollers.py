@@ -208,6 +208,39 @@ slip is 9 % lower (0.248 against 0.274), so the level carries a cell-size error 
 A lone roller per periodic cell drags the cell's
 fluid with it (the friction hands the wall's momentum to roller and fluid), so the slip is
 measured on the ``pair`` cell (two rollers turned 180 deg about z, no net momentum).
+
+**Where the downward force came from: the gap's missing pressure share** (2026-12-22, session
+21; ``benchmarks/results_roller_pressure_closure_cpu.json``). No SPH fluid particle fits in the rest
+gap (0.096 a, below dx), so the symmetric pair sum's response to a uniform pressure does not cancel
+over the sphere: a held sphere is pushed into the wall by 1.13 / 0.53 / 0.33 a^2 per unit pressure at
+2 / 3 / 4 dx (continuum: 0), the lone roller's hydrostatic buoyancy is 36-57 % of rho g V at 3 dx with
+the lid at 5 a and 61-73 % at 3 a (this is why the lid's height mattered), and the fluid's mean
+pressure drifts up while the roller spins (the continuity density; at w tau = 9 from 2.5 to 189 over
+10 periods, to 34 at w tau = 4), which pushes it down further: -0.53 x 189 = -100 = -3.0 W against
+the -3.5 W measured in period 10. Held-sphere probes (a session script: spin held at the rest gap,
+8 x 4 x 4 a pair cell) agree that the vertical force is not the fluid's: at Re = 0.1 it is 1.6 mu Omega
+a^2 and grows linearly in time (Stokes flow gives 0 by reversibility), and at Omega = 3 it changes
+from +1.5 to -7.0 when c0 is doubled. ``rigid``'s pressure closure (``pressure_closure``) leaves each
+body's response to one reference pressure out of its force; the buoyancy is then 85-87 % of rho g V
+at 3 dx whatever the depth. With it, on ``reproduce.FULL_ROLLER_SETTING`` (10 periods, 3 dx, zeta
+0.94, cap, heading 0, lid 5 a; period-mean in-plane speed of roller 0 over w a):
+
+| w tau | Lambda | V/(w a), periods 1-10 | mean 6-9 | last on previous | height / a, periods 6-10 | f_hydro_z / W, periods 6-10 |
+|---|---|---|---|---|---|---|
+| 3 | 4 | 0.047 0.117 0.237 0.291 0.295 0.273 0.268 0.321 0.294 0.319 | **0.289** | +8.5 % | 1.099-1.108 | +0.18 ... +0.34 |
+| 4 | 2 | 0.059 0.205 0.249 0.284 0.290 0.296 0.299 0.297 0.298 0.298 | **0.297** | +0.2 % | 1.096-1.105 | +0.15 ... +0.30 |
+| 6 | 2 | 0.050 0.170 0.205 0.234 0.266 0.289 0.282 0.290 0.301 0.304 | **0.290** | +1.1 % | 1.091-1.103 | -0.05 ... +0.33 |
+| 9 | 2 | 0.039 0.125 0.150 0.158 0.173 0.197 0.211 0.232 0.239 0.255 | **0.220** | +6.4 % | 1.111-1.121 | +0.01 ... +0.55 |
+
+The SPH's vertical force is now upward at every drive and the roller lifts, most at the highest
+drive (1.139 a in period 3 at w tau = 9, settling back to 1.112 a by period 10), as the paper
+reports; the contact push is 0.4-1.1 W (4.6 W at w tau = 9 without the closure). The slip is inside
+0.2-0.35 at all four drives and flat within 3 % over w tau = 3-6; at w tau = 9 it is lower and still
+rising (0.255 in period 10) as the lifted roller settles back and its friction load comes back, so
+that drive is not settled in 10 periods. The cap (kept in the setting) binds only below the rest
+height; an uncapped w tau = 9 run matched the capped one within 0.005 over 5 periods. zeta was not
+refitted. The drift of the mean pressure itself (a continuity-density drift next to the spinning
+body; delta-SPH 0.1 did not change it in the held probe, particle shifting 0.5 cut it 3x) is left.
 """
 
 from __future__ import annotations
