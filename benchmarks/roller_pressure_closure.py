@@ -27,16 +27,14 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import numpy as np  # noqa: E402
 
 import _report  # noqa: E402
 
 
 def _force_z(sc):
-    from jaxsph.validation_colloids import advance_recorded
+    from jaxsph.validation_rollers import initial_hydro_force
 
-    _, (F,) = advance_recorded(sc, 1e-6, 1, lambda cs: (cs.colloids.f_hydro,))
-    return float(np.asarray(F)[-1, 0, 2])
+    return float(initial_hydro_force(sc)[0, 2])
 
 
 def main():

@@ -573,11 +573,10 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
 
 
 def _initial_hydro_force_z(sc):
-    """Vertical SPH force on each colloid of a scene's initial state (the coupled prime)."""
-    from jaxsph.validation_colloids import advance_recorded
+    """Vertical SPH force on each colloid of a scene's initial state."""
+    from jaxsph.validation_rollers import initial_hydro_force
 
-    _, (F,) = advance_recorded(sc, 1e-6, 1, lambda cs: (cs.colloids.f_hydro,))
-    return np.asarray(F[-1, :, 2])
+    return initial_hydro_force(sc)[:, 2]
 
 
 def test_pressure_closure_removes_the_push_of_a_uniform_pressure_into_the_wall():

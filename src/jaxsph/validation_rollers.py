@@ -285,6 +285,16 @@ def run_roller(sc, n_steps, dt, chunk=500, index=0):
     return advance_recorded(sc, dt, max(1, int(n_steps)), rec, chunk)
 
 
+def initial_hydro_force(sc):
+    """(nc, D) hydrodynamic (SPH) force on each colloid of a coupled scene at its start: one step of
+    dt = 1e-6 s, so the flow has not moved (used for the buoyancy and uniform-pressure checks of
+    ``rigid``'s pressure closure)."""
+    from jaxsph.validation_colloids import advance_recorded
+
+    _, (F,) = advance_recorded(sc, 1e-6, 1, lambda cs: (cs.colloids.f_hydro,))
+    return np.asarray(F[-1])
+
+
 def unwrap_track(R, box):
     """A recorded centre track (n, 3) made continuous across the periodic x and y of ``box``
     (the minimum-image step between frames; frames must be closer than half a box apart)."""
