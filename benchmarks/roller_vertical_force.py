@@ -47,6 +47,8 @@ def main():
                     help="cap on the friction's load factor (1: never above the rest load); default none")
     ap.add_argument("--pressure-closure", action="store_true",
                     help="drop the roller's response to the uniform part of the pressure (rigid docstring)")
+    ap.add_argument("--conserve-volume", action="store_true",
+                    help="hold the fluid's SPH volume sum m / rho fixed each step (fluid.conserve_volume)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
@@ -55,7 +57,8 @@ def main():
 
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
                                     box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
-                                    friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure)
+                                    friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure,
+                                    conserve_volume=a.conserve_volume)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=a.lam, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]
@@ -84,7 +87,8 @@ def main():
                          speed_over_w_a=float(np.linalg.norm(V[m, :2], axis=1).mean()) / (drv["omega"] * 1.0),
                          **under[k + 1]))
     _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, lam=a.lam, wall_friction=a.friction,
-                      friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
+                      friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure,
+                      conserve_volume=a.conserve_volume, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
                       box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
                       lane_fluid_speed_over_w_a=_lane_flow(cs, sc.static, drv["omega"], z), **_report.machine()), a.out)
 

@@ -104,3 +104,51 @@ def test_user_dt_above_limit_is_refused():
         choose_dt(lim, 2 * lim["dt"])
     assert choose_dt(lim, 2 * lim["dt"], force=True) == 2 * lim["dt"]
     assert choose_dt(lim) == lim["dt"]
+
+
+def _sph_volume(state, nf):
+    P = state.particles
+    return float(np.sum(np.asarray(P.mass[:nf], np.float64) / np.asarray(P.rho[:nf], np.float64)))
+
+
+def test_conserve_volume_rescales_all_densities_by_one_factor(x64):
+    """fluid.conserve_volume: sum m / rho comes back to its old value, and every density is
+    changed by the same relative amount (so the local pressure differences are not reshaped)."""
+    from jaxsph.fluid import conserve_volume
+
+    rng = np.random.default_rng(3)
+    mass = jnp.asarray(rng.uniform(0.5, 1.5, 500))
+    rho_old = jnp.asarray(rng.uniform(0.98, 1.02, 500))
+    rho_new = rho_old * (1.0 + jnp.asarray(rng.normal(2e-4, 1e-4, 500)))  # a net compression
+    out = conserve_volume(rho_old, rho_new, mass)
+    v_old, v_new, v_out = (float(jnp.sum(mass / r)) for r in (rho_old, rho_new, out))
+    assert abs(v_new / v_old - 1) > 1e-4  # the input really changed the volume
+    assert abs(v_out / v_old - 1) < 1e-13
+    ratio = np.asarray(out / rho_new)
+    assert np.ptp(ratio) < 1e-14 and abs(ratio[0] - v_new / v_old) < 1e-12
+
+
+def test_conserve_volume_holds_the_volume_of_a_periodic_fluid(x64):
+    """A periodic box (nothing enters or leaves) stirred by a random field, float64, 300 steps:
+    plain continuity lets sum m / rho fall by 0.55 % (mean density +0.86 % after 100 steps, from
+    the start's acoustic transient); with Static.conserve_volume it stays at its start to
+    round-off. The flow is not the same particle by particle (a uniform pressure offset exerts a
+    force on a disordered particle set), but it decays alike: kinetic energy within 10 % of the
+    plain run's after 300 steps (measured 2 %), both below a tenth of the start's."""
+    import dataclasses
+
+    sc = scenes.periodic_box(dim=2, n=24, re=50.0, dtype="float64")
+    dt = time_step_limits(sc.state, sc.params, sc.static)["dt"]
+    nf, runs = sc.static.n_fluid, {}
+    for on in (False, True):
+        static = dataclasses.replace(sc.static, conserve_volume=on)
+        sim = Simulator(static, sc.params, dt)
+        runs[on], _, _ = sim.advance(sc.state, sim.allocate(sc.state), 300)
+    v0 = _sph_volume(sc.state, nf)
+    plain, held = (abs(_sph_volume(runs[on], nf) / v0 - 1) for on in (False, True))
+    assert plain > 1e-3, plain
+    assert held < 1e-12, held
+    ke = {k: float(np.sum(np.asarray(s.particles.mass) * np.sum(np.asarray(s.particles.v) ** 2, -1)))
+          for k, s in [("start", sc.state), *runs.items()]}
+    assert abs(ke[True] / ke[False] - 1) < 0.10, ke
+    assert max(ke[True], ke[False]) < 0.1 * ke["start"], ke

@@ -49,6 +49,13 @@ def test_taylor_green_decay():
     assert res["error"] < 0.02, res
 
 
+def test_taylor_green_decay_with_conserved_volume():
+    """The same case with Static.conserve_volume (the plain run's mean density rises 1.4 % by
+    t = 1; here it stays put): still within the 2 % tolerance (measured 1.4 %, plain 0.3 %)."""
+    res = validation.taylor_green(n=50, re=100.0, t_end=1.0, conserve_volume=True)
+    assert res["error"] < 0.02, res
+
+
 def test_hydrostatic_tank_2d():
     res = validation.hydrostatic(dim=2, n=30)
     assert res["error"] < 0.01, res  # every fluid particle, corners and surface included

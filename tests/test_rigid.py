@@ -141,3 +141,33 @@ def test_3d_colloids_conserve_momentum_and_keep_unit_quaternions():
     assert np.all(np.abs(q[:, 0]) < 1.0 - 1e-6)  # they did turn
     # 3D torque on a spinning sphere opposes its spin
     assert float(out.colloids.t_hydro[0, 2]) < 0 and float(out.colloids.t_hydro[1, 0]) < 0
+
+
+def test_conserve_volume_stops_the_mean_pressure_rise_around_a_spun_disk():
+    """A disk spun at fixed Omega inside a concentric fixed wall (2D circular Couette, a = 6 dx,
+    R_o = 3 a, the closed cell of ``validation_colloids.rotating_sphere``), to t = 0.4 R_o^2 / nu.
+    Plain continuity: the fluid's mean pressure rises to 2.4e-4 rho0 c0^2 (and is still speeding
+    up) although nothing enters or leaves the cell. With Static.conserve_volume the SPH volume
+    stays within 1e-6 (float32) and the mean pressure within 2e-5 rho0 c0^2, and the torque on
+    the disk, which a uniform pressure does not change, is the same within 0.5 % (measured 0.04 %)."""
+    import dataclasses
+
+    from jaxsph.fluid import tait_pressure
+    from jaxsph.scenes.colloid_cases import rotating_sphere
+
+    out = {}
+    for on in (False, True):
+        sc = rotating_sphere(dim=2, n_radius=6, omega=0.1)
+        sc = sc._replace(static=dataclasses.replace(sc.static, conserve_volume=on))
+        sim, nbrs, dt = _sim(sc, record=lambda cs: cs.colloids.t_hydro[0])
+        nf = sc.static.n_fluid
+        cs, nbrs, torque = sim.advance(sc.state, nbrs, int(3.6 / dt))
+        rho = lambda s: np.asarray(s.sim.particles.rho[:nf], np.float64)
+        mass = np.asarray(sc.state.sim.particles.mass[:nf], np.float64)
+        p = float(np.mean(np.asarray(tait_pressure(cs.sim.particles.rho[:nf], sc.params))))
+        out[on] = dict(p=p / float(sc.params.rho0 * sc.params.c0**2),
+                       dvol=np.sum(mass / rho(cs)) / np.sum(mass / rho(sc.state)) - 1,
+                       torque=float(np.mean(np.asarray(torque)[-100:])))
+    assert out[False]["p"] > 1e-4, out
+    assert abs(out[True]["p"]) < 2e-5 and abs(out[True]["dvol"]) < 1e-6, out
+    assert abs(out[True]["torque"] / out[False]["torque"] - 1) < 5e-3, out

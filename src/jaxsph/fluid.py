@@ -101,6 +101,25 @@ def continuity_rate(rows: slice, v, rho, mass, geo: PairGeometry, params: Params
     return drho
 
 
+def conserve_volume(rho_old, rho_new, mass):
+    """``rho_new`` scaled by one factor so that the SPH volume sum_i m_i / rho_i of these particles
+    equals its value at ``rho_old`` (``Static.conserve_volume``; for a fluid filling a closed container).
+
+    The continuity equation does not conserve sum_i V_i: its rate is -2 sum_i V_i v_i . grad C_i
+    (C_i = sum_j V_j W_ij, pairs with solids add their own terms), which vanishes in the continuum but
+    not next to a body or wall, where the particle concentration is not uniform. A fluid that fills a
+    fixed volume cannot change its mean density, so the part of d rho / dt that changes the total
+    volume is spurious; this removes it each step by a uniform relative change of all densities
+    (the local pressure gradients change by the same relative amount, ~1e-6 a step). The factor is
+    1 + (sum m / rho_new - sum m / rho_old) / sum m / rho_old, the difference summed pairwise from
+    the per-particle changes so that float32 keeps its small size (float64: the volume is held to round-off).
+    """
+    d_vol = jnp.sum(mass * (rho_old - rho_new) / (rho_old * rho_new))
+    # rho (d_vol / vol) is added, not rho multiplied by (1 + d_vol / vol): in float32 that factor would be
+    # rounded to a multiple of 1.2e-7, the same way for every particle, and the volume would creep
+    return rho_new + rho_new * (d_vol / jnp.sum(mass / rho_old))
+
+
 def shifting_displacement(rows: slice, rho, mass, geo: PairGeometry, params: Params, static: Static):
     """Fickian particle shifting (Lind et al. 2012): dr_i = -beta h^2 grad C_i, with the
     particle concentration C_i = sum_j V_j W_ij, grad C_i = sum_j V_j grad_i W_ij.

@@ -37,7 +37,8 @@ import jax.numpy as jnp
 from jaxsph import neighbors
 from jaxsph.boundaries import wall_extrapolation
 from jaxsph.errors import UnstableRunError
-from jaxsph.fluid import continuity_rate, momentum_rate, pair_geometry, shifting_displacement, tait_pressure
+from jaxsph.fluid import (conserve_volume, continuity_rate, momentum_rate, pair_geometry, shifting_displacement,
+                          tait_pressure)
 from jaxsph.kernels import get_kernel
 from jaxsph.state import Params, SimState, Static
 
@@ -106,6 +107,8 @@ def make_step(static: Static):
         nbrs = neighbors.update(nbrs, r_new)
         geo = geometry(r_new, nbrs.idx, params)
         rho = P.rho.at[:nf].add(dt * continuity(geo, v_half, P.rho, P.mass, params))
+        if static.conserve_volume:
+            rho = rho.at[:nf].set(conserve_volume(P.rho[:nf], rho[:nf], P.mass[:nf]))
         f = forces(geo, v_half, rho, P.mass, params)
         v_new = jnp.where(is_fluid, v_half + 0.5 * dt * f.acc, P.v)
         if static.shifting > 0.0:

@@ -102,8 +102,8 @@ import numpy as np
 from jaxsph import contact, magnetics, neighbors
 from jaxsph.errors import ConfigError
 from jaxsph.boundaries import wall_extrapolation
-from jaxsph.fluid import (ETA2_FACTOR, gather, momentum_rate, pair_geometry, restrict, shifting_displacement,
-                          tait_pressure)
+from jaxsph.fluid import (ETA2_FACTOR, conserve_volume, gather, momentum_rate, pair_geometry, restrict,
+                          shifting_displacement, tait_pressure)
 from jaxsph.integrate import Forces, make_terms
 from jaxsph.kernels import get_kernel, w
 from jaxsph.state import COLLOID, Params, SimState, Static
@@ -398,6 +398,8 @@ def make_coupled_step(static: Static, bodies: Bodies):
         nbrs = neighbors.update(nbrs, P.r)
         geo = geometry(P.r, nbrs.idx, params)
         rho = P.rho.at[:nf].add(dt * continuity(geo, P.v, P.rho, P.mass, params))
+        if static.conserve_volume:
+            rho = rho.at[:nf].set(conserve_volume(P.rho[:nf], rho[:nf], P.mass[:nf]))
         f = forces(geo, P.v, rho, P.mass, params, col.omega[bodies.member_of])
         # (d) force / torque reduction + external
         F_h, T_h = hydro(P.r, nbrs.idx, f, arm, col.omega, bodies, params)

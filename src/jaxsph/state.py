@@ -89,6 +89,8 @@ class Static:
     density_bounds: tuple = (0.5, 1.5)  # allowed rho/rho0 range; outside is "unstable"
     density_diffusion: float = 0.0  # delta of delta-SPH (Molteni & Colagrossi); 0 = off
     shifting: float = 0.0  # particle-shifting coefficient beta (dr = -beta h^2 grad C); 0 = off
+    # closed container: keep the fluid's SPH volume sum m / rho fixed each step (fluid.conserve_volume)
+    conserve_volume: bool = False
     # colloids: drop each body's discrete response to the uniform part of the fluid pressure
     # (rigid module docstring, "Pressure closure"); False = the plain pair-force reaction
     pressure_closure: bool = False

@@ -43,6 +43,11 @@ def _choice(name, value, allowed):
         raise ConfigError(f"scene.{name} = {value!r}: allowed values are {', '.join(map(str, allowed))}")
 
 
+def _flag(name, value):
+    if not isinstance(value, bool):
+        raise ConfigError(f"scene.{name} = {value!r}: must be true or false")
+
+
 def _int_at_least(name, value, low):
     if not isinstance(value, int) or isinstance(value, bool) or value < low:
         raise ConfigError(f"scene.{name} = {value!r}: must be an integer >= {low}")
@@ -157,19 +162,21 @@ def couette(*, dim: int = 2, n: int = 20, n_periodic: int = 10, L: float = 1e-3,
 def taylor_green(*, n: int = 50, re: float = 100.0, U: float = 1.0, L: float = 1.0, rho0: float = 1.0,
                  c0: float = 0.0, kernel: str = "quintic", h_factor: float = 0.0,
                  p_background: float = 0.0, density_diffusion: float = 0.0, shifting: float = 0.5,
-                 dtype: str = "float32") -> Scene:
+                 conserve_volume: bool = False, dtype: str = "float32") -> Scene:
     """2D Taylor-Green vortex in the periodic box [0, L)^2, n x n particles.
 
     u = -U cos(k x) sin(k y), v = U sin(k x) cos(k y), k = 2 pi / L, nu = U L / re;
     the initial density follows the exact pressure p = -rho0 U^2 / 4 (cos 2kx + cos 2ky)
     through the Tait equation. Velocity decays as exp(-2 nu k^2 t) = exp(-8 pi^2 t / re)
-    for L = U = 1. c0 = 0 picks c0 = 10 U.
+    for L = U = 1. c0 = 0 picks c0 = 10 U. conserve_volume: hold sum m / rho fixed
+    (``fluid.conserve_volume``); at the defaults the plain run's mean density rises 1.4 % by t = 1.
     """
     kern, dt_ = _common(kernel, dtype, 2)
     for k, val in dict(re=re, U=U, L=L, rho0=rho0).items():
         _positive(k, val)
     _nonneg("c0", c0), _nonneg("h_factor", h_factor), _nonneg("p_background", p_background)
     _nonneg("density_diffusion", density_diffusion), _nonneg("shifting", shifting)
+    _flag("conserve_volume", conserve_volume)
     _int_at_least("n", n, 8)
     dx = L / n
     h = (h_factor or H_OVER_DX[kernel]) * dx
@@ -188,7 +195,7 @@ def taylor_green(*, n: int = 50, re: float = 100.0, U: float = 1.0, L: float = 1
     parts = parts._replace(mass=jnp.asarray(rho * dx**2, dt_))
     static = Static(dim=2, n_fluid=n_f, n_wall=0, box=(L, L), periodic=(True, True), kernel=kernel, dx=dx,
                     cutoff=kern.support * h, density_diffusion=density_diffusion, shifting=shifting,
-                    name="taylor_green")
+                    conserve_volume=conserve_volume, name="taylor_green")
     return Scene(make_state(parts), params, static)
 
 

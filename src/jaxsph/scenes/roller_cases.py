@@ -56,7 +56,7 @@ import numpy as np
 from jaxsph import contact, rigid
 from jaxsph.errors import ConfigError
 from jaxsph.kernels import get_kernel
-from jaxsph.scenes.fluid_cases import H_OVER_DX, _common, _int_at_least, _nonneg, _positive, lattice
+from jaxsph.scenes.fluid_cases import H_OVER_DX, _common, _flag, _int_at_least, _nonneg, _positive, lattice
 from jaxsph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
 
 
@@ -97,11 +97,10 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
                   h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False,
-                  friction_load_max=None, pressure_closure=False):
+                  friction_load_max=None, pressure_closure=False, conserve_volume=False):
     dim = 3
     periodic = (True, True, False)
-    if not isinstance(pressure_closure, bool):
-        raise ConfigError(f"scene.pressure_closure = {pressure_closure!r}: must be true or false")
+    _flag("pressure_closure", pressure_closure), _flag("conserve_volume", conserve_volume)
     if with_colloids:
         keep, centres, radii, members = rigid.carve(fluid_all, centres, radius, box, dx, dim, periodic)
         fluid = fluid_all[keep]
@@ -127,7 +126,7 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     P = make_particles(r, np.zeros_like(r), rho, rho * dx**3, kind, dtype=dtype)
     static = Static(dim=dim, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
                     periodic=periodic, kernel=kernel, dx=dx, cutoff=cutoff, name=name,
-                    pressure_closure=pressure_closure)
+                    pressure_closure=pressure_closure, conserve_volume=conserve_volume)
     if not with_colloids:
         from jaxsph.state import Scene
 
@@ -176,7 +175,7 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                   c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
                   h_res: float = 0.0, wall_friction: float = 0.0, pair: bool = False, kernel: str = "quintic",
                   h_factor: float = 0.0, dtype: str = "float32", friction_load_max=None,
-                  pressure_closure: bool = False) -> rigid.ColloidScene:
+                  pressure_closure: bool = False, conserve_volume: bool = False) -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
@@ -191,7 +190,10 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     response to the uniform part of the fluid pressure (``rigid`` docstring, "Pressure closure": no
     fluid fits in the gap under the sphere, so without it a pressure offset pushes the roller into the
     wall and the hydrostatic buoyancy comes out 36-57 % of rho g V at 3 dx with the lid at 5 a; with
-    it 85-87 %, whatever the depth).
+    it 85-87 %, whatever the depth). conserve_volume: hold the fluid's SPH volume sum m / rho fixed
+    each step (``fluid.conserve_volume``; the box is closed by the wall and the lid): without it the
+    continuity density of the fluid drifts up while the roller spins and the mean pressure with it
+    (2.5 -> 189 in 10 periods at w tau = 9, 3 dx).
     pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
     (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
     rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
@@ -227,7 +229,7 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
                          kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
                          wall_friction=wall_friction, friction_load_max=friction_load_max,
-                         pressure_closure=pressure_closure)
+                         pressure_closure=pressure_closure, conserve_volume=conserve_volume)
 
 
 def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int = 7, radius_dx: float = 1.5,
@@ -235,7 +237,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                     g: float = 1.0, contact_ratio: float = 10.0, kappa: float = 1.0, dipole_ratio: float = 0.23,
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
                     with_colloids: bool = True, wall_friction: float = 0.0, lid_contact: bool = True,
-                    dtype: str = "float32", friction_load_max=None, pressure_closure: bool = False):
+                    dtype: str = "float32", friction_load_max=None, pressure_closure: bool = False,
+                    conserve_volume: bool = False):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -248,7 +251,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
     the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
     wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off);
-    friction_load_max: its largest load factor; pressure_closure: as ``single_roller``.
+    friction_load_max: its largest load factor; pressure_closure, conserve_volume: as ``single_roller``.
     lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
     pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
     the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
@@ -297,7 +300,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
                          wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True,
-                         friction_load_max=friction_load_max, pressure_closure=pressure_closure)
+                         friction_load_max=friction_load_max, pressure_closure=pressure_closure,
+                         conserve_volume=conserve_volume)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
