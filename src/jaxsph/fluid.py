@@ -13,6 +13,12 @@ Equations (paper eqs. 1-3), for fluid particle i with neighbours j:
             + g,
   with mu = rho0 nu (constant dynamic viscosity), eta^2 = 0.01 h^2, v_ij = v_i - v_j.
 
+* Optional volume conservation (``Static.conserve_volume``, for a fluid that fills a closed box):
+  all densities are rescaled by one factor each step so that sum_i m_i / rho_i stays fixed
+  (``conserve_volume``). The continuity equation alone lets it drift wherever the particle
+  concentration is not uniform: -0.55 % in 300 steps of a stirred periodic box, and the mean
+  pressure around a disk spun in a closed Couette cell rises to 2.4e-4 rho0 c0^2 in 0.4 R_o^2 / nu.
+
 Both pair terms are antisymmetric in (i, j), so fluid-fluid interactions conserve linear
 momentum exactly (up to round-off). Wall particles enter as neighbours j with the pressure,
 density and ghost velocity given by ``boundaries.wall_extrapolation``.

@@ -89,6 +89,9 @@ unchanged. A uniform pressure then gives no force (1e-7 of it), and the buoyancy
 depends on the depth (85-87 % of rho g V at 3 dx; 69 % at 2 dx, 90 % at 4 dx; what is left is
 the gap's share of the hydrostatic gradient; benchmarks/roller_pressure_closure.py). The momentum it leaves out goes, physically, to
 the wall through the gap fluid; fluid + colloids then conserve momentum only up to it.
+The drift of the mean pressure itself is removed at its source by ``Static.conserve_volume``
+(``fluid.conserve_volume``: the roller scenes are closed by the wall and the lid, so the fluid's SPH
+volume sum m / rho must not change); the two options are independent.
 """
 
 from __future__ import annotations

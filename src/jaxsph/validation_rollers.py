@@ -239,8 +239,27 @@ reports; the contact push is 0.4-1.1 W (4.6 W at w tau = 9 without the closure).
 rising (0.255 in period 10) as the lifted roller settles back and its friction load comes back, so
 that drive is not settled in 10 periods. The cap (kept in the setting) binds only below the rest
 height; an uncapped w tau = 9 run matched the capped one within 0.005 over 5 periods. zeta was not
-refitted. The drift of the mean pressure itself (a continuity-density drift next to the spinning
-body; delta-SPH 0.1 did not change it in the held probe, particle shifting 0.5 cut it 3x) is left.
+refitted.
+
+**The drift of the mean pressure, and volume conservation** (session 22;
+``benchmarks/results_roller_conserve_volume_cpu.json``). The rise of the mean pressure is the
+continuity equation's failure to conserve the fluid's SPH volume sum m / rho next to the spinning
+body (delta-SPH 0.1 did not change it in the held probe, particle shifting 0.5 cut it 3x).
+``conserve_volume`` (``fluid.conserve_volume``) holds that volume fixed; the mean pressure then stays
+at its hydrostatic 2.5-3.2. On the setting above (closure on), periods 6-9:
+
+| w tau | V/(w a) without (above) | with conserve_volume | height / a, periods 6-10, with | note |
+|---|---|---|---|---|
+| 4 | 0.297 | **0.270** (+4.3 % last period) | 1.103-1.118 | |
+| 6 | 0.290 | **0.207** (+1.6 %) | 1.133-1.184 | |
+| 9 | 0.220 | **0.113**; 0.172 over periods 11-14 | 1.092-1.249 | lifts to 1.25 a in period 7, contact push 0.04 W, slows to 0.03 w a in period 9 |
+| 9, + p_background 150 | 0.220 | **0.244** (0.270 in period 10) | 1.099-1.113 | within 0.002 w a of the run without over periods 1-4 |
+
+The drifted pressure acted as a background pressure on the fluid's particle arrangement (with the
+closure the body's force no longer sees it): a stated background pressure in its range (0.65 % of
+rho0 c0^2; the drift reached 0.4-0.8 %) with the volume held reproduces the run without. zeta = 0.94
+was fixed with the drift present, so conserve_volume is not part of ``reproduce.FULL_ROLLER_SETTING``;
+a setting with it would need a stated background pressure (or a refitted zeta) at every drive.
 """
 
 from __future__ import annotations
