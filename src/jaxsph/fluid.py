@@ -115,10 +115,11 @@ def conserve_volume(rho_old, rho_new, mass):
     (C_i = sum_j V_j W_ij, pairs with solids add their own terms), which vanishes in the continuum but
     not next to a body or wall, where the particle concentration is not uniform. A fluid that fills a
     fixed volume cannot change its mean density, so the part of d rho / dt that changes the total
-    volume is spurious; this removes it each step by a uniform relative change of all densities
-    (the local pressure gradients change by the same relative amount, ~1e-6 a step). The factor is
-    1 + (sum m / rho_new - sum m / rho_old) / sum m / rho_old, the difference summed pairwise from
-    the per-particle changes so that float32 keeps its small size (float64: the volume is held to round-off).
+    volume is spurious; this removes it each step by one relative change of all densities
+    (~1e-6 a step on average in the roller scenes: a uniform pressure shift, the gradients scaled by ~1 + 7e-6).
+    The factor is 1 + (sum m / rho_new - sum m / rho_old) / sum m / rho_old, the difference summed
+    from the per-particle changes so that float32 keeps its small size (float64: the volume is held
+    to round-off; float32: within 1e-6 over 1,000 steps of the spun-disk test).
     """
     d_vol = jnp.sum(mass * (rho_old - rho_new) / (rho_old * rho_new))
     # rho (d_vol / vol) is added, not rho multiplied by (1 + d_vol / vol): in float32 that factor would be

@@ -246,7 +246,7 @@ refitted.
 continuity equation's failure to conserve the fluid's SPH volume sum m / rho next to the spinning
 body (delta-SPH 0.1 did not change it in the held probe, particle shifting 0.5 cut it 3x).
 ``conserve_volume`` (``fluid.conserve_volume``) holds that volume fixed; the mean pressure then stays
-at its hydrostatic 2.5-3.2. On the setting above (closure on), periods 6-9:
+near its hydrostatic start, 2.5-4.1. On the setting above (closure on), periods 6-9:
 
 | w tau | V/(w a) without (above) | with conserve_volume | height / a, periods 6-10, with | note |
 |---|---|---|---|---|
