@@ -253,11 +253,13 @@ near its hydrostatic start, 2.5-4.1. On the setting above (closure on), periods 
 | 4 | 0.297 | **0.270** (+4.3 % last period) | 1.103-1.118 | |
 | 6 | 0.290 | **0.207** (+1.6 %) | 1.133-1.184 | |
 | 9 | 0.220 | **0.113**; 0.172 over periods 11-14 | 1.092-1.249 | lifts to 1.25 a in period 7, contact push 0.04 W, slows to 0.03 w a in period 9 |
+| 4, + p_background 29.5 | 0.297 | **0.299** (+2.4 %) | 1.096-1.104 | |
 | 9, + p_background 150 | 0.220 | **0.244** (0.270 in period 10) | 1.099-1.113 | within 0.002 w a of the run without over periods 1-4 |
 
 The drifted pressure acted as a background pressure on the fluid's particle arrangement (with the
 closure the body's force no longer sees it): a stated background pressure in its range (0.65 % of
-rho0 c0^2; the drift reached 0.4-0.8 %) with the volume held reproduces the run without. zeta = 0.94
+rho0 c0^2, 29.5 at w tau = 4 and 150 at 9; the drift reached 0.4-0.8 %) with the volume held
+reproduces the run without. zeta = 0.94
 was fixed with the drift present, so conserve_volume is not part of ``reproduce.FULL_ROLLER_SETTING``;
 a setting with it would need a stated background pressure (or a refitted zeta) at every drive.
 """
