@@ -2,7 +2,7 @@
 
     python benchmarks/roller_vertical_force.py [--omega-tau 6] [--lam 2] [--friction 0.94]
         [--friction-load-max 1] [--n-radius 2] [--periods 4] [--box-x 6] [--box-z 3] [--heading 30]
-        [--out FILE.json]
+        [--pressure-closure] [--conserve-volume] [--background-pressure 0.0065] [--out FILE.json]
 
 Runs ``scenes.roller_cases.single_roller(pair=True)`` (two rollers turned 180 deg about z, no
 belt flow) and prints, per period, the mean height s/a of roller 0, the mean vertical SPH
@@ -23,6 +23,7 @@ import argparse
 import math
 import os
 import sys
+import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -49,6 +50,8 @@ def main():
                     help="drop the roller's response to the uniform part of the pressure (rigid docstring)")
     ap.add_argument("--conserve-volume", action="store_true",
                     help="hold the fluid's SPH volume sum m / rho fixed each step (fluid.conserve_volume)")
+    ap.add_argument("--background-pressure", type=float, default=0.0,
+                    help="constant pressure added to the Tait pressure, in units of rho0 c0^2 (scene option)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     from jaxsph import validation_rollers as VR
@@ -58,7 +61,7 @@ def main():
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
                                     box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
                                     friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure,
-                                    conserve_volume=a.conserve_volume)
+                                    conserve_volume=a.conserve_volume, background_pressure=a.background_pressure)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=a.lam, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]
@@ -68,12 +71,14 @@ def main():
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt, record=rec)
     cs = sc.state
     nbrs, parts, under, done = sim.allocate(cs), [], [_fluid_under(cs, sc.static, sc.params)], 0
+    t_start = time.perf_counter()
     while done < n:  # period by period, so that the fluid under the roller can be looked at in between
         k = min(per_period, n - done)
         cs, nbrs, r = sim.advance(cs, nbrs, k)
         parts.append([np.asarray(x, np.float64) for x in r])
         under.append(_fluid_under(cs, sc.static, sc.params))
         done += k
+    wall = time.perf_counter() - t_start
     t, R, Fh, V = (np.concatenate([p[i] for p in parts]) for i in range(4))
     weight = (8.9 - 1.0) * 4.0 / 3.0 * math.pi  # buoyant weight: a = rho0 = g = 1, density ratio 8.9
     z = float(sc.ext.wall.z)
@@ -88,8 +93,11 @@ def main():
                          **under[k + 1]))
     _report.emit(dict(benchmark="roller_vertical_force", omega_tau=a.omega_tau, lam=a.lam, wall_friction=a.friction,
                       friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure,
-                      conserve_volume=a.conserve_volume, heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
-                      box_z=a.box_z, steps=n, dt=dt, fluid_under_at_start=under[0], rows=rows,
+                      conserve_volume=a.conserve_volume, background_pressure=a.background_pressure,
+                      p_background=float(sc.params.p_background), heading=a.heading, n_radius=a.n_radius, box_x=a.box_x,
+                      box_z=a.box_z, steps=n, dt=dt, n_particles=int(sc.static.n),
+                      wall_s_with_compile=wall, particle_steps_per_s=n * int(sc.static.n) / wall,
+                      fluid_under_at_start=under[0], rows=rows,
                       lane_fluid_speed_over_w_a=_lane_flow(cs, sc.static, drv["omega"], z), **_report.machine()), a.out)
 
 

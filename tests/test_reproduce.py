@@ -73,7 +73,7 @@ def test_roller_resolution_picks_the_friction_fitted_there():
 
 def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_apart():
     """FULL_ROLLER_SETTING's scene: contact friction whose load factor is capped at 1 (the rest
-    load), the pressure closure on, the moments tilted towards +x and -x (heading 0: rolling along x), the two rollers'
+    load), the pressure closure on, the fluid volume held with a background pressure of 0.65 % rho0 c0^2, the moments tilted towards +x and -x (heading 0: rolling along x), the two rollers'
     lanes box_y = 5 a apart, so straight tracks never come closer than 5 a (at the scene default
     heading 30 deg the periodic lanes pass 1.33 a apart); the paper scale leaves 5 of its 10
     periods out of the means."""
@@ -82,6 +82,9 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
 
     sc = roller_cases.single_roller(n_radius=2, **dict(RP.FULL_ROLLER_SETTING))
     assert float(sc.ext.wall.friction_load_max) == 1.0 and sc.static.pressure_closure is True
+    assert sc.static.conserve_volume is True  # the volume held, the background pressure stated instead
+    np.testing.assert_allclose(float(sc.params.p_background), 0.0065 * float(sc.params.rho0 * sc.params.c0**2),
+                               rtol=1e-6)
     np.testing.assert_allclose(float(sc.ext.wall.friction), 0.94, rtol=1e-6)
     m = np.asarray(sc.bodies.moment_body)
     assert abs(m[0, 1]) < 1e-6 * abs(m[0, 0]) and m[0, 0] * m[1, 0] < 0

@@ -42,7 +42,8 @@ rolls, not the paper's 60 um sphere at 40 Hz (Lambda = 136, w tau = 0.54, where 
 only rocks), at the stated ``FULL_ROLLER_SETTING``: a contact friction with the substrate
 (``contact`` docstring, 3.) whose zeta sets the slip and whose load factor is capped at the rest
 load, the pressure closure of ``rigid`` (the pressure's share over the gap, where no SPH fluid fits,
-is not read as a push into the wall), a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
+is not read as a push into the wall), the fluid's volume held fixed (``fluid.conserve_volume``) with a
+stated background pressure of 0.65 % rho0 c0^2 in place of the drifting mean pressure, a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
 5 a apart), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
 (``FIG8_DRIVES``: Lambda = 4 at w tau = 3, where 2 loses the field) for the slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
 does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
@@ -113,13 +114,22 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # mean pressure (which drifts up over the run); with the closure the roller's buoyancy no longer
 # depends on the depth and the fast roller lifts (1.11-1.14 a at w tau = 9) instead of sinking, as
 # in the paper. The cap is kept (it binds only below the rest height); zeta was not refitted.
+# conserve_volume and background_pressure (session 23; fluid.conserve_volume, validation_rollers
+# docstring): that mean-pressure drift was the continuity equation's volume error (25 -> 34 over 10
+# periods at w tau = 4, 85 -> 189 at 9), and it acted on the fluid's particle arrangement as a
+# background pressure. The volume is now held fixed and the background pressure is stated instead:
+# 0.0065 rho0 c0^2 (0.65 %, inside the 0.4-0.8 % the drift went through). Periods 6-9 of 10 at 3 dx:
+# 0.307 / 0.299 / 0.280 / 0.244 over FIG8_DRIVES (with the drift: 0.289 / 0.297 / 0.290 / 0.220);
+# with the volume held and no background pressure the roller lifts to 1.25 a at w tau = 9 and loses
+# its grip (0.113). zeta was not refitted.
 # zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
 # solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
 # (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
 # 0.078 f_tt (the smooth lone roller's slip); the exact-resistance guess
 # (contact.friction_for_slip) would be 0.70.
 FULL_ROLLER_SETTING = (("wall_friction", 0.94), ("friction_load_max", 1.0), ("pair", True), ("box_z", 5.0),
-                       ("heading", 0.0), ("omega_tau", 4.0), ("lam", 2.0), ("pressure_closure", True))
+                       ("heading", 0.0), ("omega_tau", 4.0), ("lam", 2.0), ("pressure_closure", True),
+                       ("conserve_volume", True), ("background_pressure", 0.0065))
 FIG8_DRIVES = ((3.0, 4.0), (4.0, 2.0), (6.0, 2.0), (9.0, 2.0))  # (w tau, Lambda)
 # zeta of the contact friction at each resolution of the full-model roller (SPH spacings per radius,
 # ``--roller-resolution``), each fixed for a slip of 0.275 at that resolution with the lid at 5 a:
@@ -293,6 +303,7 @@ class Runs:
                     fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
                     R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
                     friction_load_max=a["friction_load_max"], pressure_closure=bool(a["pressure_closure"]),
+                    conserve_volume=bool(a["conserve_volume"]), background_pressure=float(a["background_pressure"]),
                     pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]), unstable_at=None)
 
     def _roller_model(self, f, h0):
@@ -614,10 +625,11 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "are 220-670 Hz for the paper's 60 um spheres, where its 20-60 Hz (w tau = 0.27-0.81) do not turn this "
         "lone roller over. "
         "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its dependence "
-        "on the drive. With the pressure closure the SPH lifts the roller a little (most at w tau = 9: 1.11-1.14 a), "
-        "as in the paper; 10-period runs at a = 3 dx give 0.289 / 0.297 / 0.290 / 0.220 at w tau = 3 / 4 / 6 / 9 "
-        "(periods 6-9; the w tau = 9 slip still rises 6 % a period: the lifted roller settles back; "
-        "benchmarks/results_roller_pressure_closure_cpu.json). Without the closure the pressure's share over the "
+        "on the drive. With the pressure closure the SPH lifts the roller a little, as in the paper. With the fluid "
+        "volume held and the stated background pressure (FULL_ROLLER_SETTING since session 23), 10-period runs at "
+        "a = 3 dx give 0.307 / 0.299 / 0.280 / 0.244 at w tau = 3 / 4 / 6 / 9 (periods 6-9; "
+        "benchmarks/results_roller_conserve_volume_cpu.json); with the closure alone, where the mean pressure drifted "
+        "up over the run, 0.289 / 0.297 / 0.290 / 0.220. Without the closure the pressure's share over the "
         "gap pushed the roller down and a friction that followed that load gave 0.43 at w tau = 6 and 0.60 at 9; "
         "the cap on the load factor (kept) was the earlier remedy. The roller's periodic lane carries fluid with "
         "it: in a cell twice as long the w tau = 9 slip was 9 % lower. The 4 dx zeta (1.24) was fitted without "
@@ -759,6 +771,8 @@ def _describe_roller(run) -> str:
                + "), " if run["wall_friction"] else
                "no contact friction, ")
             + ("pressure closure on (rigid docstring), " if run.get("pressure_closure") else "")
+            + ("fluid volume held (conserve_volume), " if run.get("conserve_volume") else "")
+            + (f"background pressure {run['background_pressure']:g} rho0 c0^2, " if run.get("background_pressure") else "")
             + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
             + f"heading {run['heading']:g} deg, "
             + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run["box"], run["box"][2])

@@ -97,10 +97,11 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
                   g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
                   h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False,
-                  friction_load_max=None, pressure_closure=False, conserve_volume=False):
+                  friction_load_max=None, pressure_closure=False, conserve_volume=False, background_pressure=0.0):
     dim = 3
     periodic = (True, True, False)
     _flag("pressure_closure", pressure_closure), _flag("conserve_volume", conserve_volume)
+    _nonneg("background_pressure", background_pressure)
     if with_colloids:
         keep, centres, radii, members = rigid.carve(fluid_all, centres, radius, box, dx, dim, periodic)
         fluid = fluid_all[keep]
@@ -110,7 +111,8 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     bcoef = rho0 * c0**2 / 7.0
     depth = pad + H - fluid[:, 2]
     rho_f = rho0 * (1 + rho0 * g * depth / bcoef) ** (1 / 7.0)
-    params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, -g], dtype=dtype)
+    params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, -g], dtype=dtype,
+                         p_background=background_pressure * rho0 * c0**2)
     if with_colloids:
         bodies = rigid.make_bodies(centres, radii, members, density=density_ratio * rho0, moments=moments,
                                    dim=dim, dx=dx, dtype=dtype)
@@ -175,7 +177,8 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                   c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
                   h_res: float = 0.0, wall_friction: float = 0.0, pair: bool = False, kernel: str = "quintic",
                   h_factor: float = 0.0, dtype: str = "float32", friction_load_max=None,
-                  pressure_closure: bool = False, conserve_volume: bool = False) -> rigid.ColloidScene:
+                  pressure_closure: bool = False, conserve_volume: bool = False,
+                  background_pressure: float = 0.0) -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
@@ -193,7 +196,10 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     it 85-87 %, whatever the depth). conserve_volume: hold the fluid's SPH volume sum m / rho fixed
     each step (``fluid.conserve_volume``; the box is closed by the wall and the lid): without it the
     continuity density of the fluid drifts up while the roller spins and the mean pressure with it
-    (2.5 -> 189 in 10 periods at w tau = 9, 3 dx).
+    (2.5 -> 189 in 10 periods at w tau = 9, 3 dx). background_pressure: a constant pressure added to
+    the Tait pressure (``Params.p_background``), in units of rho0 c0^2 (>= 0; 0 by default). With the
+    volume held, the mean pressure no longer drifts up, and this states the level the drift had reached
+    (0.0065 = 0.65 % is inside the 0.4-0.8 % the drifting runs went through; ``validation_rollers``).
     pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
     (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
     rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
@@ -229,7 +235,8 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
                          kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
                          wall_friction=wall_friction, friction_load_max=friction_load_max,
-                         pressure_closure=pressure_closure, conserve_volume=conserve_volume)
+                         pressure_closure=pressure_closure, conserve_volume=conserve_volume,
+                         background_pressure=background_pressure)
 
 
 def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int = 7, radius_dx: float = 1.5,
@@ -238,7 +245,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
                     with_colloids: bool = True, wall_friction: float = 0.0, lid_contact: bool = True,
                     dtype: str = "float32", friction_load_max=None, pressure_closure: bool = False,
-                    conserve_volume: bool = False):
+                    conserve_volume: bool = False, background_pressure: float = 0.0):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -251,7 +258,8 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
     the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
     wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off);
-    friction_load_max: its largest load factor; pressure_closure, conserve_volume: as ``single_roller``.
+    friction_load_max: its largest load factor; pressure_closure, conserve_volume, background_pressure
+    (units of rho0 c0^2): as ``single_roller``.
     lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
     pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
     the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
@@ -301,7 +309,7 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
                          wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True,
                          friction_load_max=friction_load_max, pressure_closure=pressure_closure,
-                         conserve_volume=conserve_volume)
+                         conserve_volume=conserve_volume, background_pressure=background_pressure)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
