@@ -2,7 +2,7 @@
 per field period, with and without ``pressure_closure`` and ``conserve_volume``.
 
     python benchmarks/roller_ensemble_pressure_drift.py [--closure 0 1] [--conserve-volume 0 1]
-        [--periods 3] [--n-colloids 36] [--n-lateral 24] [--out FILE.json]
+        [--background-pressure 0.0065] [--periods 3] [--n-colloids 36] [--n-lateral 24] [--out FILE.json]
 
 ``scenes.roller_cases.roller_ensemble`` at its defaults (a = 1.5 dx, w tau = 2, Lambda = 2, lid
 4.67 a above the wall) but fewer rollers in a smaller box (36 in 24 x 24 x 7 fluid sites by
@@ -11,7 +11,8 @@ two options it runs ``--periods`` field periods and reports, per period: the mea
 the fluid at the period's end, also over rho0 c0^2 (it starts hydrostatic, ~2.3 in these units);
 the mean height of the rollers above the wall over a; and the period-mean vertical SPH force on the
 rollers over their buoyant weight W = (rho_c - rho0) g V (the hydrodynamic part only: buoyancy plus
-lift). Behind the ``fluid.conserve_volume`` numbers of the README's Status section.
+lift). --background-pressure: the scenes' stated background pressure, in units of rho0 c0^2 (the scene
+option; 0 by default). Behind the ``fluid.conserve_volume`` numbers of the README's Status section.
 """
 
 from __future__ import annotations
@@ -31,14 +32,15 @@ import numpy as np  # noqa: E402
 import _report  # noqa: E402
 
 
-def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral: int) -> dict:
+def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral: int,
+        background_pressure: float = 0.0) -> dict:
     from jaxsph import rigid
     from jaxsph import validation_rollers as VR
     from jaxsph.fluid import tait_pressure
     from jaxsph.scenes import roller_cases
 
     sc = roller_cases.roller_ensemble(n_colloids=n_colloids, n_lateral=n_lateral, pressure_closure=closure,
-                                      conserve_volume=conserve)
+                                      conserve_volume=conserve, background_pressure=background_pressure)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)  # the scene's
     dt, _ = VR.roller_dt(sc, drv)
     per_period = int(math.ceil(1.0 / drv["freq"] / dt))
@@ -56,7 +58,8 @@ def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral:
         rows.append(dict(period=k + 1, fluid_p_mean=p, fluid_p_over_rho0_c0sq=p / rho_c2,
                          height_over_a=float(np.mean(np.asarray(z, np.float64))) - z_wall,
                          f_hydro_z_over_W=float(np.mean(np.asarray(fz, np.float64))) / weight))
-    return dict(pressure_closure=closure, conserve_volume=conserve, n_particles=int(sc.static.n), dt=dt,
+    return dict(pressure_closure=closure, conserve_volume=conserve, background_pressure=background_pressure,
+                p_background=float(sc.params.p_background), n_particles=int(sc.static.n), dt=dt,
                 steps_per_period=per_period, wall_s=time.perf_counter() - t0, rows=rows)
 
 
@@ -64,12 +67,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--closure", type=int, nargs="+", default=[0, 1], choices=[0, 1])
     ap.add_argument("--conserve-volume", type=int, nargs="+", default=[0, 1], choices=[0, 1])
+    ap.add_argument("--background-pressure", type=float, default=0.0,
+                    help="stated background pressure in units of rho0 c0^2 (scene option)")
     ap.add_argument("--periods", type=int, default=3)
     ap.add_argument("--n-colloids", type=int, default=36)
     ap.add_argument("--n-lateral", type=int, default=24)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    runs = [run(bool(c), bool(v), a.periods, a.n_colloids, a.n_lateral)
+    runs = [run(bool(c), bool(v), a.periods, a.n_colloids, a.n_lateral, a.background_pressure)
             for c, v in itertools.product(a.closure, a.conserve_volume)]
     _report.emit(dict(benchmark="roller_ensemble_pressure_drift", n_colloids=a.n_colloids, n_lateral=a.n_lateral,
                       periods=a.periods, runs=runs, **_report.machine()), a.out)

@@ -243,10 +243,11 @@ def test_fig3_spinner_imbalance_small(tmp_path):
 def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
     """~2 min. fig4 runs the full-model lone roller at reproduce.FULL_ROLLER_SETTING (contact
     friction zeta = 0.94, set beforehand for a slip of 0.275; pair cell; lid 5 a above the wall;
-    w tau = 4). Measured at this scale (2 spacings per radius, 3 periods, window periods 2-3):
-    straight to 0.70 % over 4.74 radii, 1.058 turns per period, V/(w a) = 0.335 (0.273 at 3
-    spacings and 5 periods; with the lid at 3 a it was 0.353 here). The bound 0.4 is this
-    resolution's; the issue's 0.35 holds at 3 spacings."""
+    w tau = 4; since session 23 the closure and the volume held with a background pressure).
+    Measured at this scale (2 spacings per radius, 3 periods, window periods 2-3): straight to
+    0.00 % over 3.80 radii, 1.050 turns per period, V/(w a) = 0.267 (before the volume was held:
+    0.70 % over 4.74 radii, 1.058, 0.335; 0.299 at 3 spacings and 10 periods). The bound 0.4 is
+    this resolution's; the issue's 0.35 holds at 3 spacings."""
     RP.reproduce("fig4", "small", str(tmp_path))
     res = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "fig4_single_roller.png").is_file()

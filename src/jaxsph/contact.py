@@ -138,7 +138,8 @@ The choice made here (two parts)
    into the wall. ``rigid``'s pressure closure (scene option ``pressure_closure``, in
    ``FULL_ROLLER_SETTING`` now) removes that push: the roller then lifts (1.11-1.14 a at w tau = 9)
    and the slip over periods 6-9 is 0.289 / 0.297 / 0.290 / 0.220 at w tau = 3 / 4 / 6 / 9, the
-   cap hardly binding.
+   cap hardly binding. With the fluid volume held and a stated background pressure (the setting
+   since session 23) it is 0.307 / 0.299 / 0.280 / 0.214 (``validation_rollers`` docstring).
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)

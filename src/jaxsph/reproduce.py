@@ -119,9 +119,10 @@ FIG2_SPINNER_SETTING = (("moment_emu", 0.4e-6), ("alpha_r_factor", 0.5), ("initi
 # periods at w tau = 4, 85 -> 189 at 9), and it acted on the fluid's particle arrangement as a
 # background pressure. The volume is now held fixed and the background pressure is stated instead:
 # 0.0065 rho0 c0^2 (0.65 %, inside the 0.4-0.8 % the drift went through). Periods 6-9 of 10 at 3 dx:
-# 0.307 / 0.299 / 0.280 / 0.244 over FIG8_DRIVES (with the drift: 0.289 / 0.297 / 0.290 / 0.220);
-# with the volume held and no background pressure the roller lifts to 1.25 a at w tau = 9 and loses
-# its grip (0.113). zeta was not refitted.
+# 0.307 / 0.299 / 0.280 / 0.214 over FIG8_DRIVES (with the drift: 0.289 / 0.297 / 0.290 / 0.220);
+# at w tau = 9 still rising after 10 periods, 0.289 over periods 11-14 (settled, +0.2 %). With the
+# volume held and no background pressure the roller lifts to 1.25 a at w tau = 9 and loses its grip
+# (0.113). zeta was not refitted.
 # zeta = 0.94 was fixed before any lone-roller run with friction, for a target slip of 0.275: it
 # solves (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own resistances, f_tt = 3.47
 # (from wall_rolling at zeta = 0.70: U / (Omega a) = 0.212, with f_tr / f_tt = 0.0534) and f_tr =
@@ -627,7 +628,8 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "The slip is set by the stated contact friction zeta (a calibration); what the model adds is its dependence "
         "on the drive. With the pressure closure the SPH lifts the roller a little, as in the paper. With the fluid "
         "volume held and the stated background pressure (FULL_ROLLER_SETTING since session 23), 10-period runs at "
-        "a = 3 dx give 0.307 / 0.299 / 0.280 / 0.244 at w tau = 3 / 4 / 6 / 9 (periods 6-9; "
+        "a = 3 dx give 0.307 / 0.299 / 0.280 / 0.214 at w tau = 3 / 4 / 6 / 9 (periods 6-9; at w tau = 9 the lifted "
+        "roller settles back slowly, 0.289 over periods 11-14; "
         "benchmarks/results_roller_conserve_volume_cpu.json); with the closure alone, where the mean pressure drifted "
         "up over the run, 0.289 / 0.297 / 0.290 / 0.220. Without the closure the pressure's share over the "
         "gap pushed the roller down and a friction that followed that load gave 0.43 at w tau = 6 and 0.60 at 9; "

@@ -259,9 +259,31 @@ near its hydrostatic start, 2.5-4.1. On the setting above (closure on), periods 
 The drifted pressure acted as a background pressure on the fluid's particle arrangement (with the
 closure the body's force no longer sees it): a stated background pressure in its range (0.65 % of
 rho0 c0^2, 29.5 at w tau = 4 and 150 at 9; the drift reached 0.4-0.8 %) with the volume held
-reproduces the run without. zeta = 0.94
-was fixed with the drift present, so conserve_volume is not part of ``reproduce.FULL_ROLLER_SETTING``;
-a setting with it would need a stated background pressure (or a refitted zeta) at every drive.
+reproduces the run without.
+
+**The setting since session 23** (``reproduce.FULL_ROLLER_SETTING``): the closure, the volume held,
+and the scene option ``background_pressure`` = 0.0065 (in units of rho0 c0^2: 16.6 / 29.5 / 66.5 /
+149.6 at w tau = 3 / 4 / 6 / 9), in place of the drifting mean pressure; zeta = 0.94 not refitted
+(``setting_runs`` of the JSON; w tau = 4 is the ``jaxsph reproduce fig4,fig9 --scale paper`` run):
+
+| w tau | Lambda | V/(w a), periods 1-10 | mean 6-9 | last on previous | height / a, periods 6-10 | mean fluid pressure |
+|---|---|---|---|---|---|---|
+| 3 | 4 | 0.047 0.126 0.249 0.282 0.301 0.307 0.291 0.323 0.307 0.308 | **0.307** | +0.2 % | 1.101-1.105 | 19.1-19.2 |
+| 4 | 2 | (reproduce run) | **0.299** | -1.8 % | 1.084-1.121 (whole run) | |
+| 6 | 2 | 0.050 0.165 0.189 0.233 0.269 0.285 0.262 0.279 0.294 0.295 | **0.280** | +0.1 % | 1.098-1.110 | 69.2-69.4 |
+| 9 | 2 | 0.039 0.123 0.150 0.156 0.177 0.190 0.211 0.219 0.237 0.250 | **0.214** | +5.3 % | 1.100-1.121 | 153.1-153.7 |
+
+At w tau = 9 the run went on to 14 periods: 0.274 0.290 0.295 0.296 in periods 11-14 (mean **0.289**,
++0.2 % in the last), heights 1.092-1.104 a: the roller lifts in periods 2-5 (1.145 a, contact push
+0.34 W), loses some grip, and settles back over ~10 periods. How fast it settles is sensitive: the
+session-22 probe with 150 instead of 149.6 followed this run within 0.005 w a over periods 1-5 and then
+settled sooner (0.244 over 6-9). 0.2-0.35 holds at all four drives over periods 6-9, within 10 % of
+flat over w tau = 3-6, and the settled w tau = 9 slip (0.289) lies inside their 0.280-0.307; with the
+closure alone (drifting pressure, the table above) it was 0.289 / 0.297 / 0.290 / 0.220. Holding the
+volume changes nothing measurable here once the pressure level is stated, and the level no longer
+depends on how long the run is. In the 36-roller ensemble (closure, volume held, the same 0.0065) the
+vertical SPH force is -0.01 / +0.13 / +0.11 W over periods 1-3 (closure alone: -0.01 / +0.14 / +0.11),
+heights 1.101-1.165 a, the mean pressure 9.7 throughout (closure alone: 11.9 -> 13.5).
 """
 
 from __future__ import annotations
