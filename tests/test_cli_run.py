@@ -162,6 +162,39 @@ def test_sigterm_marks_interrupted_and_keeps_checkpoint(tmp_path):
     assert not (tmp_path / "o.h5").exists()
 
 
+def test_sigterm_swallowed_inside_a_finaliser_still_stops_the_run(monkeypatch):
+    """A SIGTERM that lands while Python runs a finaliser (__del__, a weakref callback) has its
+    KeyboardInterrupt dropped by Python ("Exception ignored in ..."); the handler's flag must still
+    stop the run at the next chunk (driver._stop_if_signalled). Seen once in CI: the run went on to
+    the end and exited 0."""
+    import gc
+    import os
+    import signal
+    import sys
+
+    from jaxsph import driver
+
+    dropped = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
+
+    class Finalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(100000):  # the handler runs between these bytecodes, inside __del__
+                pass
+
+    with driver._sigterm_as_interrupt():
+        driver._stop_if_signalled()  # nothing seen yet: no exception
+        x = Finalised()
+        del x
+        gc.collect()
+        assert dropped == [KeyboardInterrupt]  # Python dropped the handler's exception
+        with pytest.raises(KeyboardInterrupt, match="signal"):
+            driver._stop_if_signalled()
+    driver._stop_if_signalled()  # cleared on leaving: a later run starts clean
+    assert signal.getsignal(signal.SIGTERM) is not None
+
+
 def test_compilation_cache_dir_rules(tmp_path, monkeypatch):
     """The CLI's persistent XLA cache: default under XDG_CACHE_HOME, JAXSPH_CACHE_DIR names or
     (empty) disables it, a user's JAX_COMPILATION_CACHE_DIR wins, an unwritable place turns it off."""

@@ -97,21 +97,36 @@ def main(args) -> int:
         return _fresh(cfg, paths, say=say, quiet=args.quiet)
 
 
+_SIGTERM_SEEN = threading.Event()
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
-    """Turn SIGTERM into KeyboardInterrupt while the run goes (main thread only)."""
+    """Turn SIGTERM into KeyboardInterrupt while the run goes (main thread only). The handler also
+    sets a flag that the loop checks after every chunk (``_stop_if_signalled``): Python drops an
+    exception raised while it runs a weakref callback or a ``__del__`` ("Exception ignored in ..."), so a
+    signal that lands there would otherwise be lost and the run would go on to the end (seen once in CI)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum, frame):
+        _SIGTERM_SEEN.set()
         raise KeyboardInterrupt(f"signal {signum}")
 
+    _SIGTERM_SEEN.clear()
     old = signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+        _SIGTERM_SEEN.clear()
+
+
+def _stop_if_signalled():
+    """Raise the KeyboardInterrupt of a SIGTERM whose own exception was swallowed."""
+    if _SIGTERM_SEEN.is_set():
+        raise KeyboardInterrupt(f"signal {int(signal.SIGTERM)}")
 
 
 # --------------------------------------------------------------------------- setup
@@ -483,6 +498,7 @@ def _loop(cfg, paths, sim, writer, state, nbrs, *, n_steps, dt, ckpt_step, quiet
                                 f"{n_particles * steps_done / max(elapsed, 1e-9):.3g} particle-steps/s",
                                 refresh=False)
             bar.update(k)
+            _stop_if_signalled()
     except KeyboardInterrupt:
         writer.set_status("interrupted")
         raise
