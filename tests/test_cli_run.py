@@ -183,6 +183,7 @@ def test_sigterm_swallowed_inside_a_finaliser_still_stops_the_run(monkeypatch):
             for _ in range(100000):  # the handler runs between these bytecodes, inside __del__
                 pass
 
+    before = signal.getsignal(signal.SIGTERM)
     with driver._sigterm_as_interrupt():
         driver._stop_if_signalled()  # nothing seen yet: no exception
         x = Finalised()
@@ -192,7 +193,7 @@ def test_sigterm_swallowed_inside_a_finaliser_still_stops_the_run(monkeypatch):
         with pytest.raises(KeyboardInterrupt, match="signal"):
             driver._stop_if_signalled()
     driver._stop_if_signalled()  # cleared on leaving: a later run starts clean
-    assert signal.getsignal(signal.SIGTERM) is not None
+    assert signal.getsignal(signal.SIGTERM) is before  # the caller's handler is back
 
 
 def test_compilation_cache_dir_rules(tmp_path, monkeypatch):

@@ -620,16 +620,15 @@ def test_background_pressure_option_sets_the_tait_offset_and_the_closure_ignores
     start; without the closure the same offset pushes it into the wall (the gap artefact)."""
     kw = dict(n_radius=2, box_x=4.0, box_y=4.0, box_z=3.0, heading=0.0)
     frac = 0.0065
-    sc = roller_cases.single_roller(background_pressure=frac, pressure_closure=True, **kw)
+    scenes = {(c, f): roller_cases.single_roller(background_pressure=f, pressure_closure=c, **kw)
+              for c in (False, True) for f in (0.0, frac)}
+    sc = scenes[True, frac]
     rho_c2 = float(sc.params.rho0) * float(sc.params.c0) ** 2
     assert float(sc.params.p_background) == pytest.approx(frac * rho_c2, rel=1e-6)
-    closed = {f: _initial_hydro_force_z(roller_cases.single_roller(background_pressure=f, pressure_closure=True,
-                                                                    **kw))[0] for f in (0.0, frac)}
-    plain = {f: _initial_hydro_force_z(roller_cases.single_roller(background_pressure=f, **kw))[0]
-             for f in (0.0, frac)}
+    fz = {key: _initial_hydro_force_z(s)[0] for key, s in scenes.items()}
     rho_g_v = 4.0 / 3.0 * math.pi
-    assert abs(closed[frac] - closed[0.0]) < 0.01 * rho_g_v
-    assert plain[frac] - plain[0.0] < -0.5 * rho_g_v  # frac rho0 c0^2 ~ 30 x rho g a here
+    assert abs(fz[True, frac] - fz[True, 0.0]) < 0.01 * rho_g_v  # measured 1e-6
+    assert fz[False, frac] - fz[False, 0.0] < -0.5 * rho_g_v  # frac rho0 c0^2 ~ 17 rho g a here; measured -18.9
     for bad in (-0.01, float("nan"), "high"):
         with pytest.raises(ConfigError, match="background_pressure") as e:
             roller_cases.single_roller(background_pressure=bad, **kw)
