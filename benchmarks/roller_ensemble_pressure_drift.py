@@ -13,6 +13,12 @@ the mean height of the rollers above the wall over a; and the period-mean vertic
 rollers over their buoyant weight W = (rho_c - rho0) g V (the hydrodynamic part only: buoyancy plus
 lift). --background-pressure: the scenes' stated background pressure, in units of rho0 c0^2 (the scene
 option; 0 by default). Behind the ``fluid.conserve_volume`` numbers of the README's Status section.
+
+Each row also spreads the rollers' period-mean heights (over a, above the wall): the 10 / 50 / 90 %
+quantiles, the maximum, and how many are above 1.5 a and 2 a. For the rollers above 1.5 a it gives the
+horizontal distance to their nearest other roller at the period's end (over a): below 2 means that one
+sits partly over a neighbour (climbing), 2 or more that it lifted clear of the others.
+``heights_end_over_a`` lists every roller's height at the period's end.
 """
 
 from __future__ import annotations
@@ -30,6 +36,23 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 
 import _report  # noqa: E402
+
+
+def height_spread(h: np.ndarray, r_end: np.ndarray, box_xy) -> dict:
+    """Spread of the rollers' heights over one period. h: (steps, n) heights above the wall over a;
+    r_end: (n, 3) positions at the period's end (a = 1); box_xy: the periodic lengths in x and y."""
+    hm = h.mean(axis=0)
+    q10, q50, q90 = np.quantile(hm, [0.1, 0.5, 0.9])
+    xy = r_end[:, :2]
+    dxy = xy[:, None, :] - xy[None, :, :]
+    dxy -= np.asarray(box_xy) * np.round(dxy / np.asarray(box_xy))  # nearest periodic image
+    d = np.linalg.norm(dxy, axis=-1)
+    np.fill_diagonal(d, np.inf)
+    high = np.flatnonzero(hm > 1.5)
+    return dict(height_q10_q50_q90=[float(q10), float(q50), float(q90)], height_max=float(hm.max()),
+                n_above_1p5a=int(high.size), n_above_2a=int(np.sum(hm > 2.0)),
+                high_rollers_nearest_xy_over_a=[round(float(d[i].min()), 3) for i in high],
+                heights_end_over_a=[round(float(x), 4) for x in h[-1]])
 
 
 def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral: int,
@@ -57,7 +80,9 @@ def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral:
         p = float(np.mean(np.asarray(tait_pressure(cs.sim.particles.rho[:nf], sc.params), np.float64)))
         rows.append(dict(period=k + 1, fluid_p_mean=p, fluid_p_over_rho0_c0sq=p / rho_c2,
                          height_over_a=float(np.mean(np.asarray(z, np.float64))) - z_wall,
-                         f_hydro_z_over_W=float(np.mean(np.asarray(fz, np.float64))) / weight))
+                         f_hydro_z_over_W=float(np.mean(np.asarray(fz, np.float64))) / weight,
+                         **height_spread(np.asarray(z, np.float64) - z_wall,
+                                         np.asarray(cs.colloids.R, np.float64), sc.static.box[:2])))
     return dict(pressure_closure=closure, conserve_volume=conserve, background_pressure=background_pressure,
                 p_background=float(sc.params.p_background), n_particles=int(sc.static.n), dt=dt,
                 steps_per_period=per_period, wall_s=time.perf_counter() - t0, rows=rows)

@@ -40,12 +40,13 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     assert "done in" in said[-1], said
 
 
-@pytest.mark.parametrize("name", sorted(RP.UNAVAILABLE))
-def test_unavailable_figures_exit_2_with_one_line(name, tmp_path, capsys):
-    assert cli.main(["reproduce", name, "--out", str(tmp_path)]) == 2
+def test_unavailable_figure_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
+    """A figure listed in UNAVAILABLE (none at present; fig6 was until session 24) is refused, not faked."""
+    monkeypatch.setitem(RP.UNAVAILABLE, "fig6", "a full-model run of the 220-colloid vortex")
+    assert cli.main(["reproduce", "fig6", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert f"{name}: not available yet: needs" in err
+    assert "fig6: not available yet: needs a full-model run" in err
     assert not (tmp_path / "report.md").exists()  # no fake result
 
 
@@ -133,7 +134,7 @@ def test_params_file_must_be_a_rollers_sweep(tmp_path, capsys):
 def test_groups_cover_every_figure():
     assert set(RP.GROUPS["all"]) == set(RP.FIGURES) == set(RP.AVAILABLE) | set(RP.UNAVAILABLE)
     assert set(RP.RUNNERS) == set(RP.AVAILABLE)
-    assert "fig6" in RP.UNAVAILABLE  # the full-model vortex does not exist yet
+    assert "fig6" in RP.AVAILABLE and "reduced + wall Stokes flow" in RP.MODEL_WALL_FLOW  # not the full model's field
     assert RP.resolve("Fig7") == ("fig7",)
     assert set(RP.resolve("spinners")) <= set(RP.AVAILABLE)
     # a comma-separated list keeps its order and names each figure once
@@ -271,3 +272,22 @@ def test_fig10_fig11_tiny_heading_runs_report_every_strobe_frame(tmp_path):
         num = f11.numbers[phase]
         assert num["frames"] == 20 and num["bands"] is not None and 0.0 <= num["locked_fraction"] <= 1.0, num
     assert (tmp_path / "fig10_eye_spectrum.png").exists() and (tmp_path / "fig11_cos_theta.png").exists()
+
+
+def test_fig6_vortex_fluid_field_small(tmp_path):
+    """fig6 at the small scale with the heading setting (48 rollers, 800 periods; the vortex at 60 Hz,
+    measured phi_R -0.77): the rollers' wall Stokes flow 3 a above the wall turns with them (fluid
+    rotational order measured +0.855; a wrong sign of the rotlet or of the mirroring for a clockwise
+    vortex gives < 0), its ring-mean peak lies within the cloud (0.95 mm against a 90 % radius of
+    1.04 mm), and its axisymmetric vertical flow is small against the swirl (ring-mean |w| 0.29 mm/s
+    against a 8.65 mm/s peak): without inertia an azimuthal forcing drives no overturning."""
+    out = tmp_path / "fig6"
+    RP.reproduce("fig6", "small", str(out), params=HEADING_TOML)
+    report = (out / "report.md").read_text()
+    assert RP.MODEL_WALL_FLOW in report and "![fig6](fig6_vortex_flow.png)" in report
+    assert (out / "fig6_vortex_flow.png").read_bytes()[:4] == b"\x89PNG"
+    num = json.loads((out / "results.json").read_text())["figures"]["fig6"]["numbers"]
+    assert abs(num["phi_R"]) > 0.5, num  # the run is a vortex
+    assert num["order"] > 0.5, num
+    assert 0.0 < num["r_peak"] <= 1.5 * num["r90"], num
+    assert num["w_ring_max_abs"] < 0.1 * num["v_peak"], num

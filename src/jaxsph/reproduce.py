@@ -18,10 +18,10 @@ fig2    2D spinners (50 Hz, 25 Oe) and wires (150 Hz, 25 Oe)       reduced (no f
 fig3    spinner imbalance I(t) and its histogram (50 Hz, 25 Oe)    reduced
 fig4    single 3D roller: trajectory and flow around it            full (nondimensional drive)
 fig5    flocking rollers coloured by direction (35 Hz, 50 Oe)      reduced
-fig6    vortex fluid-velocity field (40 Hz, 50 Oe)                 not available (needs full)
+fig6    vortex fluid-velocity field (40 Hz, 50 Oe)                 reduced + wall Stokes flow
 fig7    C(r) and phi_R(t) for gas / flocking / vortex              reduced
 fig8    (a) vortex V(r) profile; (b) slipping factor               (a) reduced; (b) full
-fig9    (a) colloid lift against time; (b, c) 3D vortex flow       (a) full; (b, c) not yet
+fig9    (a) colloid lift against time; (b, c) 3D vortex flow       (a) full; (b, c) as fig6
 fig10   vortex-eye track and its spectrum (peak 0.22 Hz)           reduced
 fig11   stroboscopic cos(theta) for gas / flocking / vortex        reduced
 ======  =========================================================  ==========================
@@ -29,7 +29,10 @@ fig11   stroboscopic cos(theta) for gas / flocking / vortex        reduced
 The reduced (drag-equivalent) model is :mod:`jaxsph.reduced` with Table I/II particles in
 water (bulk Stokes drags, alpha_s = 0.3 as an *input*); with these values it is known not
 to show the gas -> flock -> vortex order (reduced.py 'Known limits'), and the report says
-so where the numbers disagree: no result is tuned to match. Phase settings: flocking
+so where the numbers disagree: no result is tuned to match. The reduced model has no fluid: fig6, fig8a's
+fluid profile and fig9b/c draw the fluid field its vortex's rollers would drive as point forces and
+torques above the no-slip wall (:mod:`jaxsph.wall_flow`, a Stokes far-field picture, ``MODEL_WALL_FLOW``),
+not the full model's field. Phase settings: flocking
 35 Hz / 50 Oe and vortex 40 Hz / 50 Oe are the paper's; the paper gives no setting for the
 gas (only that it turns into flocking as f increases), we use 20 Hz / 50 Oe
 (``ROLLER_PHASES``). fig2 runs both its phases at one stated setting outside Table I
@@ -46,9 +49,9 @@ is not read as a push into the wall), the fluid's volume held fixed (``fluid.con
 stated background pressure of 0.65 % rho0 c0^2 in place of the drifting mean pressure, a pair turned 180 deg about z (no belt flow in the periodic cell) rolling along x (lanes
 5 a apart), the lid 5 a above the wall, and w tau = 4; fig8b repeats it at w tau = 3, 4, 6, 9
 (``FIG8_DRIVES``: Lambda = 4 at w tau = 3, where 2 loses the field) for the slip against frequency and also reports the smooth sphere (the scene default, w tau = 3). A figure that needs what
-does not exist yet (fig6: a full-model 220-colloid vortex) exits with status 2 and a
+does not exist yet (listed in ``UNAVAILABLE``; none at present) exits with status 2 and a
 one-line "not available yet: needs ..." message; within a group it is listed in the report
-as not available, and partial figures say "not available yet" in the table row.
+as not available.
 
 ``--roller-resolution N`` (2, 3 or 4) runs the full-model roller at N SPH spacings per radius
 instead of the scale's, with the contact friction fitted at that resolution (``ROLLER_FRICTION``:
@@ -164,11 +167,10 @@ SCALES = {
 }
 
 # figures that need the full SPH model with colloids: what is missing
-UNAVAILABLE = {
-    "fig6": "a full-model run of the 220-colloid vortex (scenes.roller_cases.roller_ensemble) fast enough to "
-            "reach a vortex, for its fluid velocity field",
-}
-AVAILABLE = ("fig2", "fig3", "fig4", "fig5", "fig7", "fig8", "fig9", "fig10", "fig11")
+# (none since session 24: fig6 and fig9b/c draw the reduced vortex's wall Stokes flow, MODEL_WALL_FLOW; the
+# full-model 220-colloid vortex is still not run, and the reports say so)
+UNAVAILABLE = {}
+AVAILABLE = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "fig11")
 MODEL_FULL = "full SPH model (scenes.roller_cases.single_roller, nondimensional drive)"
 GROUPS = {
     "spinners": ("fig2", "fig3"),
@@ -251,6 +253,12 @@ class Runs:
         if key not in self._cache:
             self._cache[key] = self._run_single_roller(dict(setting))
         return self._cache[key]
+
+    def vortex_flow(self) -> dict:
+        """The wall Stokes flow of the reduced vortex run (``_vortex_flow``), computed once."""
+        if ("vortex_flow",) not in self._cache:
+            self._cache[("vortex_flow",)] = _vortex_flow(self.rollers("vortex"))
+        return self._cache[("vortex_flow",)]
 
     def full_roller_setting(self) -> tuple:
         """``FULL_ROLLER_SETTING`` with the contact friction refitted for this scale's roller
@@ -383,6 +391,7 @@ class Runs:
                            f"{f', contact friction {c.friction:g} ({c.friction_mode})' if c.friction > 0 else ''}"
                            " (effective values, not Table II)")
         return dict(kind=kind, phase=phase, f=f, h0=h0, traj=traj, radius=float(p.radius), n=st.n, params_note=params_note,
+                    alpha_s=float(p.alpha_s) if kind == "rollers" else None,
                     n_sub=st.n_sub, steps_per_period=st.steps_per_period, wall=wall,
                     frames_per_period=fpp, periods=periods, unstable_at=unstable_at, seed=self.seed,
                     periods_asked=st.n_steps // st.steps_per_period)
@@ -597,6 +606,12 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
             Row("radius of the peak", "~0.7 mm", f"{1e3 * rp:.3f} mm", MODEL_REDUCED),
             Row("phi_R of this run (is it a vortex?)", "~1", f"{mean_phi:+.3f}", MODEL_REDUCED),
             ]
+    fl = runs.vortex_flow()
+    ok_fluid = 5e-3 / 1.5 <= fl["v_peak"] <= 5e-3 * 1.5 and 0.7e-3 / 1.5 <= fl["r_peak"] <= 0.7e-3 * 1.5
+    rows.append(Row(f"fluid profile {FLOW_HEIGHT:g} a above the wall: peak azimuthal speed, at radius (the paper's "
+                    "profile is of the fluid)", "~5 mm/s at ~0.7 mm", f"{1e3 * fl['v_peak']:.3f} mm/s at "
+                    f"{1e3 * fl['r_peak']:.3f} mm ({fl['frames']} frames)", MODEL_WALL_FLOW,
+                    _verdict(run, ok_fluid, "criterion: both within a factor 1.5 of the paper")))
     base = dict(runs.full_roller_setting())
     curve = []
     for wt, lam in FIG8_DRIVES:
@@ -616,9 +631,9 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
     rows.append(Row("same, smooth sphere (no contact friction, one roller, the scene default)", "0.25-0.3",
                     f"{smooth['res']['speed_over_w_a']:.3f} at w tau = {smooth['drive']['omega_tau']:g}",
                     MODEL_FULL, "reported"))
-    img = _plot_fig8(R, V, out_dir, curve)
+    img = _plot_fig8(R, V, out_dir, curve, fl)
     return FigureResult("fig8", "Vortex azimuthal velocity profile; slipping factor", rows, [img], notes=[
-        _describe(run), "Profile: colloid azimuthal velocities about each frame's centre of mass, pooled over "
+        _describe(run), _flow_note(fl), "Profile: colloid azimuthal velocities about each frame's centre of mass, pooled over "
         "the second half, 0.1 mm bins; the paper's profile is of the fluid (PIV / SPH).",
         _describe_roller(curve[0]["run"]) + " (slipping factor, FULL_ROLLER_SETTING, zeta from ROLLER_FRICTION, with the first of "
         "FIG8_DRIVES; the other drives the same but for w tau and Lambda)",
@@ -638,6 +653,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         "the cap or the closure on 5-period means and has not been rerun. "
         + _describe_roller(smooth) + " (smooth sphere)"],
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
+                     fluid_V_peak=fl["v_peak"], fluid_R_peak=fl["r_peak"], fluid_V=fl["vt_profile"].tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
                      setting=dict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
                      smooth_slip_factor=smooth["res"]["slip_factor"]))
@@ -801,6 +817,122 @@ def fig4(runs: Runs, out_dir) -> FigureResult:
         numbers={k: v for k, v in res.items() if not isinstance(v, list)})
 
 
+# ============================================================================ vortex fluid field (fig6, fig8a, fig9b/c)
+MODEL_WALL_FLOW = ("reduced + wall Stokes flow (jaxsph.wall_flow: each roller a point force 6 pi mu a v and torque "
+                   "8 pi mu a^3 Omega with Blake's wall images; not the SPH field)")
+FLOW_HEIGHT = 3.0  # maps and the fluid profile at this height above the wall, in radii (the rollers' tops are at 2)
+FLOW_PROFILE_FRAMES = 20  # frames of the second half the fluid profile is averaged over
+
+
+def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
+    """Fluid velocity of the reduced vortex run by ``wall_flow.roller_flow`` (SI units), oriented so the
+    vortex turns anticlockwise (positive azimuthal speed):
+
+    * ``plane``: the last frame, a n_grid x n_grid map at FLOW_HEIGHT a over the cloud (centred on its
+      centre of mass, half-width 1.25 x the farthest roller);
+    * ``section``: the last frame, the vertical plane through the centre of mass along x, z from a / 4
+      to z_top a (NaN inside the rollers it cuts);
+    * ``profile``: the fluid's azimuthal speed at FLOW_HEIGHT a on rings about each frame's centre of
+      mass (fig8a's 0.1 mm bins to 2.5 mm), averaged over FLOW_PROFILE_FRAMES frames of the second
+      half, with the ring mean of the vertical speed.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxsph import observables as obs
+    from jaxsph import wall_flow as WF
+
+    tr = run["traj"]
+    a, alpha_s = run["radius"], run["alpha_s"]
+    _, mean_phi, _ = _roller_stats(run)
+    sign = 1.0 if mean_phi >= 0 else -1.0
+    flip = np.array([1.0, sign])  # mirror y for a clockwise vortex: it then turns anticlockwise
+
+    flow = jax.jit(WF.roller_flow)  # compiles once per point-set shape (map, section, rings)
+
+    def field(points, r, v):
+        return np.asarray(flow(jnp.asarray(points), jnp.asarray(r), jnp.asarray(v), a, alpha_s))
+
+    r, v = tr.r[-1] * flip, tr.v[-1] * flip  # v: mean over the last period
+    com = r.mean(axis=0)
+    half = 1.25 * max(float(np.max(np.linalg.norm(r - com, axis=1))), 5 * a)
+    xs = np.linspace(-half, half, n_grid)
+    gx, gy = np.meshgrid(xs, xs)
+    plane = np.stack([gx.ravel() + com[0], gy.ravel() + com[1], np.full(gx.size, FLOW_HEIGHT * a)], axis=1)
+    u_plane = field(plane, r, v).reshape(n_grid, n_grid, 3)
+    zs = np.linspace(0.25 * a, z_top * a, n_z)
+    sx, sz = np.meshgrid(xs, zs)
+    sec = np.stack([sx.ravel() + com[0], np.full(sx.size, com[1]), sz.ravel()], axis=1)
+    u_sec = field(sec, r, v).reshape(n_z, n_grid, 3)
+    # fluid rotational order over the cloud: mean of v_theta / |u_h| on the map inside the radius
+    # that holds 90 % of the rollers
+    vt, rho = (np.asarray(x) for x in WF.azimuthal_component(jnp.asarray(plane), jnp.asarray(u_plane.reshape(-1, 3)),
+                                                              jnp.asarray(com)))
+    r90 = float(np.quantile(np.linalg.norm(r - com, axis=1), 0.9))
+    uh = np.linalg.norm(u_plane.reshape(-1, 3)[:, :2], axis=1)
+    inside = (rho <= r90) & (uh > 0)
+    order = float(np.mean(vt[inside] / uh[inside]))
+    # profile over frames of the second half
+    edges = np.linspace(0.0, 2.5e-3, 26)
+    radii = 0.5 * (edges[1:] + edges[:-1])
+    ang = 2 * np.pi * (np.arange(n_angles) + 0.5) / n_angles
+    ring = np.stack([np.outer(radii, np.cos(ang)).ravel(), np.outer(radii, np.sin(ang)).ravel()], axis=1)
+    k = tr.t.size
+    frames = np.unique(np.linspace(k // 2, k - 1, FLOW_PROFILE_FRAMES).astype(int))
+    vt_sum, w_sum = np.zeros(radii.size), np.zeros(radii.size)
+    for i in frames:
+        ri, vi = tr.r[i] * flip, tr.v[i] * flip
+        ci = ri.mean(axis=0)
+        pts = np.concatenate([ring + ci, np.full((ring.shape[0], 1), FLOW_HEIGHT * a)], axis=1)
+        ui = field(pts, ri, vi)
+        vti, _ = WF.azimuthal_component(jnp.asarray(pts), jnp.asarray(ui), jnp.asarray(ci))
+        vt_sum += np.asarray(vti).reshape(radii.size, n_angles).mean(axis=1)
+        w_sum += ui[:, 2].reshape(radii.size, n_angles).mean(axis=1)
+    vt_prof, w_prof = vt_sum / frames.size, w_sum / frames.size
+    peak = int(np.argmax(vt_prof))
+    # the colloids' own azimuthal speeds over the same frames, for comparison
+    d = tr.r[frames] * flip - (tr.r[frames] * flip).mean(axis=1, keepdims=True)
+    _, v_col, cnt = (np.asarray(x) for x in obs.azimuthal_profile(d, tr.v[frames] * flip, np.zeros(2), 2.5e-3, 25))
+    return dict(xs=xs, zs=zs, com=com, plane=u_plane, section=u_sec, radius=a, alpha_s=alpha_s, mean_phi=mean_phi,
+                order=order, r90=r90, radii=radii, vt_profile=vt_prof, w_ring_profile=w_prof, frames=int(frames.size),
+                v_peak=float(vt_prof[peak]), r_peak=float(radii[peak]),
+                colloid_profile=np.where(cnt > 0, v_col, np.nan),
+                plane_speed_max=float(np.nanmax(np.linalg.norm(u_plane[..., :2], axis=-1))),
+                w_up=float(np.nanmax(u_sec[..., 2])), w_down=float(np.nanmin(u_sec[..., 2])))
+
+
+def _flow_note(fl) -> str:
+    return (f"Fluid field: the reduced vortex's rollers (second half; maps: the last frame) as point forces and torques "
+            f"above the no-slip wall (jaxsph.wall_flow; the rolling rate from v = alpha_s a Omega x z with alpha_s = "
+            f"{fl['alpha_s']:g}), evaluated {FLOW_HEIGHT:g} a above the wall, above the rollers' tops. A Stokes "
+            "(inertia-free) far-field picture: near a roller (a few radii) it is not the flow around a sphere, and an "
+            "azimuthal forcing drives no axisymmetric overturning without inertia, so its vertical flow is the rollers' "
+            "own local up- and down-flows. The full SPH model's 220-roller vortex (scenes.roller_cases.roller_ensemble) "
+            "would give the real field; on a 2-core CPU it runs ~7 min per field period (40,768 particles) and was not run.")
+
+
+def fig6(runs: Runs, out_dir) -> FigureResult:
+    run = runs.rollers("vortex")
+    fl = runs.vortex_flow()
+    rows = [Row(f"fluid azimuthal speed {FLOW_HEIGHT:g} a above the wall, ring mean about the centre of mass: peak, "
+                "at radius", "a vortex of the fluid (Fig. 6b; Fig. 8a: ~5 mm/s at ~0.7 mm)",
+                f"{1e3 * fl['v_peak']:.3f} mm/s at {1e3 * fl['r_peak']:.3f} mm ({fl['frames']} frames)", MODEL_WALL_FLOW,
+                "reported (judged in fig8)"),
+            Row("largest in-plane fluid speed on the map (last frame)", "-",
+                f"{1e3 * fl['plane_speed_max']:.3f} mm/s, beside a roller (the point force's near field)",
+                MODEL_WALL_FLOW, "reported"),
+            Row("fluid rotational order over the cloud: mean of v_theta / |u| inside the radius of 90 % of the rollers",
+                "one vortex", f"{fl['order']:+.3f} (radius {1e3 * fl['r90']:.2f} mm)", MODEL_WALL_FLOW,
+                _verdict(run, fl["order"] > 0.5, "criterion: > 0.5, the fluid turns with the rollers")),
+            Row("phi_R of the colloids in this run (is it a vortex?)", "~1", f"{fl['mean_phi']:+.3f}", MODEL_REDUCED)]
+    img = _plot_fig6(fl, run, out_dir)
+    return FigureResult("fig6", "Vortex fluid-velocity field", rows, [img], notes=[_describe(run), _flow_note(fl)],
+                        numbers=dict(plane_speed_max=fl["plane_speed_max"], order=fl["order"], r90=fl["r90"],
+                                     v_peak=fl["v_peak"], r_peak=fl["r_peak"],
+                                     w_ring_max_abs=float(np.max(np.abs(fl["w_ring_profile"]))),
+                                     phi_R=fl["mean_phi"], height_over_a=FLOW_HEIGHT))
+
+
 def fig9(runs: Runs, out_dir) -> FigureResult:
     run = runs.single_roller(runs.full_roller_setting())
     res = run["res"]
@@ -809,14 +941,30 @@ def fig9(runs: Runs, out_dir) -> FigureResult:
     rows = [Row("colloid lift: max height of the centre above its rest height, / a", "significant lifting "
                 "(Fig. 9a, 200 periods; no number given)", f"{lift_max:+.4f} (rest height {rest:.3f} a, "
                 f"min {res['height_min_over_a']:.3f} a)", MODEL_FULL),
-            Row("3D streamlines and vertical flow of the vortex (Fig. 9b, c)", "up- and down-welling; a large "
-                "3D vortex", "not available yet: needs a full-model run of the 220-colloid vortex", "-", "not run")]
+            ]
+    vortex = runs.rollers("vortex")
+    fl = runs.vortex_flow()
+    peak_h = fl["plane_speed_max"]
+    rows += [Row("in-plane streamlines of the vortex (Fig. 9b): fluid rotational order over the cloud", "a large vortex",
+                 f"{fl['order']:+.3f} at {FLOW_HEIGHT:g} a above the wall (colloids' phi_R {fl['mean_phi']:+.3f})",
+                 MODEL_WALL_FLOW, _verdict(vortex, fl["order"] > 0.5, "criterion: > 0.5, the fluid turns with the rollers")),
+             Row("vertical section through the eye (Fig. 9c): largest up / down speed", "up- and down-welling",
+                 f"{1e3 * fl['w_up']:+.3f} / {1e3 * fl['w_down']:+.3f} mm/s (in-plane max {1e3 * peak_h:.3f} mm/s); "
+                 f"ring mean at {FLOW_HEIGHT:g} a within {1e3 * float(np.max(np.abs(fl['w_ring_profile']))):.3f} mm/s",
+                 MODEL_WALL_FLOW, _verdict(vortex, fl["w_up"] > 0.01 * peak_h and fl["w_down"] < -0.01 * peak_h,
+                                           "criterion: both signs, each > 1 % of the in-plane max; local "
+                                           "flows only, see the note"))]
     img = _plot_fig9(run, out_dir)
-    return FigureResult("fig9", "Colloid height against time", rows, [img], notes=[_describe_roller(run)],
-                        numbers=dict(lift_max=lift_max, rest=rest, height_per_period=res["height_mean_over_a_per_period"]))
+    img_flow = _plot_fig9_flow(fl, out_dir)
+    return FigureResult("fig9", "Colloid height against time; the vortex's 3D flow", rows, [img, img_flow],
+                        notes=[_describe_roller(run), _describe(vortex), _flow_note(fl)],
+                        numbers=dict(lift_max=lift_max, rest=rest, height_per_period=res["height_mean_over_a_per_period"],
+                                     flow_order=fl["order"], w_up=fl["w_up"], w_down=fl["w_down"],
+                                     w_ring_max_abs=float(np.max(np.abs(fl["w_ring_profile"]))),
+                                     plane_speed_max=peak_h))
 
 
-RUNNERS = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig7": fig7, "fig8": fig8, "fig9": fig9, "fig10": fig10, "fig11": fig11}
+RUNNERS = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig9": fig9, "fig10": fig10, "fig11": fig11}
 
 
 def _verdict(run, ok: bool, criterion: str) -> str:
@@ -915,6 +1063,52 @@ def _plot_fig9(run, out_dir):
     return _save(fig, out_dir, "fig9_height.png")
 
 
+def _flow_axes(fl):
+    return fl["xs"] / fl["radius"], fl["zs"] / fl["radius"]
+
+
+def _plot_fig6(fl, run, out_dir):
+    plt = _plt()
+    x, _ = _flow_axes(fl)
+    u = fl["plane"]
+    speed = 1e3 * np.linalg.norm(u[..., :2], axis=-1)
+    fig, ax = plt.subplots(figsize=(5.4, 4.6))
+    im = ax.pcolormesh(x, x, speed, shading="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="in-plane fluid speed [mm/s]")
+    step = max(1, x.size // 20)
+    ax.quiver(x[::step], x[::step], u[::step, ::step, 0], u[::step, ::step, 1], color="w", width=0.003)
+    r = (run["traj"].r[-1] * np.array([1.0, 1.0 if fl["mean_phi"] >= 0 else -1.0]) - fl["com"]) / fl["radius"]
+    ax.scatter(r[:, 0], r[:, 1], s=4, c="r", label="rollers")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / a (from the centre of mass)")
+    ax.set_ylabel("y / a")
+    ax.set_title(f"fluid {FLOW_HEIGHT:g} a above the wall, last frame ({run['f']:g} Hz, {run['h0']:g} Oe)\n"
+                 "wall Stokes flow of the reduced rollers", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    return _save(fig, out_dir, "fig6_vortex_flow.png")
+
+
+def _plot_fig9_flow(fl, out_dir):
+    plt = _plt()
+    x, z = _flow_axes(fl)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw=dict(width_ratios=[1, 1.4]))
+    u = fl["plane"]
+    a1.streamplot(x, x, u[..., 0], u[..., 1], color=1e3 * np.linalg.norm(u[..., :2], axis=-1), density=1.2,
+                  linewidth=0.7, cmap="viridis")
+    a1.set_aspect("equal")
+    a1.set_xlabel("x / a")
+    a1.set_ylabel("y / a")
+    a1.set_title(f"(b) in-plane streamlines, {FLOW_HEIGHT:g} a above the wall", fontsize=9)
+    s = fl["section"]
+    im = a2.pcolormesh(x, z, 1e3 * s[..., 1], shading="auto", cmap="RdBu_r")
+    fig.colorbar(im, ax=a2, label="u_y through the section [mm/s]")
+    a2.streamplot(x, z, np.nan_to_num(s[..., 0]), np.nan_to_num(s[..., 2]), color="k", density=1.0, linewidth=0.5)
+    a2.set_xlabel("x / a (through the centre of mass)")
+    a2.set_ylabel("z / a")
+    a2.set_title("(c) vertical section through the eye: (u_x, u_z) streamlines", fontsize=9)
+    return _save(fig, out_dir, "fig9_vortex_flow.png")
+
+
 def _plot_fig5(run, out_dir):
     from jaxsph import observables as obs
 
@@ -951,10 +1145,12 @@ def _plot_fig7(series, corr, out_dir):
     return _save(fig, out_dir, "fig7_correlation_phiR.png")
 
 
-def _plot_fig8(R, V, out_dir, curve=()):
+def _plot_fig8(R, V, out_dir, curve=(), fl=None):
     plt = _plt()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8))
     ax.plot(R * 1e3, V * 1e3, "o-", label="ours (reduced model, colloids)")
+    if fl is not None:
+        ax.plot(fl["radii"] * 1e3, fl["vt_profile"] * 1e3, "^-", label=f"ours: fluid {FLOW_HEIGHT:g} a up (wall Stokes flow)")
     ax.plot([0.7], [5.0], "s", color="k", label="paper: peak ~5 mm/s at ~0.7 mm")
     ax.set_xlabel("distance from centre [mm]")
     ax.set_ylabel("azimuthal velocity [mm/s]")
