@@ -23,6 +23,10 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
     assert "![fig3](fig3_imbalance.png)" in report
     res = json.loads((out / "results.json").read_text())
+    import jax
+
+    # the versions that ran (chaotic runs differ in their digits between jax releases)
+    assert res["versions"]["jax"] == jax.__version__ and f"jax {jax.__version__}" in report
     num = res["figures"]["fig3"]["numbers"]
     imb = np.asarray(num["I"])
     n_periods = RP.SCALES["small"].spinners_periods

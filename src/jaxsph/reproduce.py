@@ -1221,11 +1221,18 @@ def _md_escape(s: str) -> str:
 
 
 def write_report(out_dir, figure: str, scale_name: str, results: list, unavailable: dict, wall: float, scale=None):
+    import jax
+
+    from jaxsph import __version__
+
+    # chaotic runs (the reduced rollers) differ in their digits between jax/XLA releases: say which ran
+    versions = {"jaxsph": __version__, "jax": jax.__version__, "numpy": np.__version__}
     lines = [f"# jaxsph reproduce {figure} (scale {scale_name})", "",
              "Wang, Canic, Kokot, Snezhko & Aranson, Phys. Rev. Fluids 4, 013701 (2019), beside this "
              "simulator's numbers. 'Model' says which model produced each number of ours. Nothing here is "
              "tuned to the paper's values; a criterion marked NOT met is a real disagreement.", "",
-             f"Scale: {scale_name} ({scale or SCALES[scale_name]}); total wall time {wall:.1f} s.", ""]
+             f"Scale: {scale_name} ({scale or SCALES[scale_name]}); total wall time {wall:.1f} s; "
+             + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".", ""]
     for res in results:
         lines += [f"## {res.name}: {res.title}", "", "| quantity | paper | ours | model | criterion |",
                   "|---|---|---|---|---|"]
@@ -1244,7 +1251,7 @@ def write_report(out_dir, figure: str, scale_name: str, results: list, unavailab
     with open(path + ".tmp", "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines))
     os.replace(path + ".tmp", path)
-    js = {"figure": figure, "scale": scale_name, "wall_s": wall,
+    js = {"figure": figure, "scale": scale_name, "wall_s": wall, "versions": versions,
           "figures": {r.name: {"rows": [dataclasses.asdict(x) for x in r.rows], "numbers": r.numbers,
                                "images": r.images} for r in results},
           "not_available": unavailable}
