@@ -25,8 +25,9 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     res = json.loads((out / "results.json").read_text())
     import jax
 
-    # the versions that ran (chaotic runs differ in their digits between jax releases)
+    # the versions and the CPU that ran (chaotic runs differ in their digits between jax releases and CPUs)
     assert res["versions"]["jax"] == jax.__version__ and f"jax {jax.__version__}" in report
+    assert res["versions"]["cpu"] and f"cpu {res['versions']['cpu']}" in report
     num = res["figures"]["fig3"]["numbers"]
     imb = np.asarray(num["I"])
     n_periods = RP.SCALES["small"].spinners_periods

@@ -63,8 +63,8 @@ instead of the scale's, with the contact friction fitted at that resolution (``R
 ``[phases]`` table, the roller phases run at its (f, H0) instead of ``ROLLER_PHASES``:
 ``--params calibrate/sweep_rollers_heading.toml`` (gas 30 Hz, flock 40 Hz, vortex 60 Hz, all
 50 Oe) is the stated setting at which the reduced rollers show the three phases (measured with
-220 rollers, seed 0: mean |phi_R| 0.065 / 0.140 / 0.951 over 800 periods, 0.060 / 0.116 / 0.949
-over 2000; the gas was at 10 Hz until fig11 showed that its rollers all flip in step with the
+220 rollers, seed 0: mean |phi_R| 0.065 / 0.140 / 0.951 over 800 periods, 0.064 / 0.114 / 0.949
+over 2000 (session 24; 0.060 / 0.116 / 0.949 in session 21 with the same code: the runs are chaotic); the gas was at 10 Hz until fig11 showed that its rollers all flip in step with the
 field, where the paper's gas is uncorrelated: at 30 Hz none is phase-locked, at 10 Hz every
 one; |phi_R| was 0.077 there).
 
@@ -1220,13 +1220,28 @@ def _md_escape(s: str) -> str:
     return str(s).replace("|", "\\|")
 
 
+def _cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo), else what ``platform`` says."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def write_report(out_dir, figure: str, scale_name: str, results: list, unavailable: dict, wall: float, scale=None):
     import jax
 
     from jaxsph import __version__
 
-    # chaotic runs (the reduced rollers) differ in their digits between jax/XLA releases: say which ran
-    versions = {"jaxsph": __version__, "jax": jax.__version__, "numpy": np.__version__}
+    # chaotic runs (the reduced rollers) differ in their digits between jax/XLA releases and between the
+    # CPUs XLA compiles for: say which ran
+    versions = {"jaxsph": __version__, "jax": jax.__version__, "numpy": np.__version__, "cpu": _cpu_model()}
     lines = [f"# jaxsph reproduce {figure} (scale {scale_name})", "",
              "Wang, Canic, Kokot, Snezhko & Aranson, Phys. Rev. Fluids 4, 013701 (2019), beside this "
              "simulator's numbers. 'Model' says which model produced each number of ours. Nothing here is "
