@@ -871,7 +871,7 @@ def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
     r90 = float(np.quantile(np.linalg.norm(r - com, axis=1), 0.9))
     uh = np.linalg.norm(u_plane.reshape(-1, 3)[:, :2], axis=1)
     inside = (rho <= r90) & (uh > 0)
-    order = float(np.mean(vt[inside] / uh[inside]))
+    order = float(np.mean(vt[inside] / uh[inside])) if inside.any() else float("nan")  # nan: no map point there
     # profile over frames of the second half
     edges = np.linspace(0.0, 2.5e-3, 26)
     radii = 0.5 * (edges[1:] + edges[:-1])
