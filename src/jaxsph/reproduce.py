@@ -166,7 +166,7 @@ SCALES = {
                    roller_n_radius=3, roller_periods=10.0, roller_skip_periods=5),
 }
 
-# figures that need the full SPH model with colloids: what is missing
+# figures that need what is not built yet: what is missing
 # (none since session 24: fig6 and fig9b/c draw the reduced vortex's wall Stokes flow, MODEL_WALL_FLOW; the
 # full-model 220-colloid vortex is still not run, and the reports say so)
 UNAVAILABLE = {}
@@ -839,7 +839,6 @@ def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
     import jax
     import jax.numpy as jnp
 
-    from jaxsph import observables as obs
     from jaxsph import wall_flow as WF
 
     tr = run["traj"]
@@ -890,13 +889,9 @@ def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
         w_sum += ui[:, 2].reshape(radii.size, n_angles).mean(axis=1)
     vt_prof, w_prof = vt_sum / frames.size, w_sum / frames.size
     peak = int(np.argmax(vt_prof))
-    # the colloids' own azimuthal speeds over the same frames, for comparison
-    d = tr.r[frames] * flip - (tr.r[frames] * flip).mean(axis=1, keepdims=True)
-    _, v_col, cnt = (np.asarray(x) for x in obs.azimuthal_profile(d, tr.v[frames] * flip, np.zeros(2), 2.5e-3, 25))
     return dict(xs=xs, zs=zs, com=com, plane=u_plane, section=u_sec, radius=a, alpha_s=alpha_s, mean_phi=mean_phi,
                 order=order, r90=r90, radii=radii, vt_profile=vt_prof, w_ring_profile=w_prof, frames=int(frames.size),
                 v_peak=float(vt_prof[peak]), r_peak=float(radii[peak]),
-                colloid_profile=np.where(cnt > 0, v_col, np.nan),
                 plane_speed_max=float(np.nanmax(np.linalg.norm(u_plane[..., :2], axis=-1))),
                 w_up=float(np.nanmax(u_sec[..., 2])), w_down=float(np.nanmin(u_sec[..., 2])))
 
