@@ -1,4 +1,4 @@
-"""glibc malloc tuning (``jaxsph.allocator``) against glibc's defaults, full-model steps on CPU.
+"""glibc malloc tuning (``jaxsph.process``) against glibc's defaults, full-model steps on CPU.
 
 Each measurement is a fresh process (the setting is per process) pinned to what this one may
 use; the variants alternate (default, tuned, default, tuned, ...) so both see the same load.
@@ -34,9 +34,9 @@ STEPS = {"roller_pair": 100, "ensemble": 20, "fluid_box": 50}
 
 
 def _scene(case):
-    from jaxsph import validation_rollers as VR
+    from jaxsph.validation import rollers as VR
     from jaxsph.scenes import roller_cases
-    from jaxsph.timestep import colloid_time_step_limits
+    from jaxsph.sph.timestep import colloid_time_step_limits
 
     if case == "roller_pair":
         kw = dict(n_radius=3, box_z=5.0, pair=True, wall_friction=1.24, omega_tau=9.0, lam=2.0)
@@ -52,12 +52,14 @@ def child(case, steps):
     import jax
     import numpy as np
 
-    from jaxsph import allocator, rigid
+    from jaxsph import process as allocator
+
+    from jaxsph.colloids import rigid
 
     if case == "fluid_box":
         from jaxsph import scenes
-        from jaxsph.integrate import Simulator
-        from jaxsph.timestep import time_step_limits
+        from jaxsph.sph.integrate import Simulator
+        from jaxsph.sph.timestep import time_step_limits
 
         sc = scenes.periodic_box(dim=3, n=34, kernel="cubic", h_factor=1.2, re=100.0)
         dt = time_step_limits(sc.state, sc.params, sc.static)["dt"]

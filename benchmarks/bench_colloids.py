@@ -46,10 +46,10 @@ def run(rounds: int, chunk: int) -> dict:
     import jax
     import numpy as np
 
-    from jaxsph import rigid
-    from jaxsph.integrate import Simulator
+    from jaxsph.colloids import rigid
+    from jaxsph.sph.integrate import Simulator
     from jaxsph.scenes import roller_cases
-    from jaxsph.timestep import colloid_time_step_limits
+    from jaxsph.sph.timestep import colloid_time_step_limits
 
     sc = roller_cases.roller_ensemble()
     fl = roller_cases.roller_ensemble(with_colloids=False)

@@ -31,9 +31,11 @@ def run_variant(case: str, naive: bool, steps: int, chunk: int) -> dict:
 
     import jax
 
-    from jaxsph import neighbors, scenes
-    from jaxsph.integrate import Simulator
-    from jaxsph.timestep import time_step_limits
+    from jaxsph.sph import neighbors
+
+    from jaxsph import scenes
+    from jaxsph.sph.integrate import Simulator
+    from jaxsph.sph.timestep import time_step_limits
 
     if case == "tgv2d":
         sc = scenes.taylor_green(n=100)

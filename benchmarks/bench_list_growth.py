@@ -47,7 +47,8 @@ def main():
     import numpy as np
 
     from bench_allocator import _scene
-    from jaxsph import neighbors, rigid
+    from jaxsph.sph import neighbors
+    from jaxsph.colloids import rigid
 
     sc, dt = _scene("roller_pair")
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt)

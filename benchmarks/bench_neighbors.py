@@ -53,7 +53,7 @@ def bench(name, repeats):
     import jax
     import jax.numpy as jnp
 
-    from jaxsph import neighbors
+    from jaxsph.sph import neighbors
 
     static, r0 = _scene(name)
     r1 = jnp.mod(r0 + 0.01 * jax.random.normal(jax.random.PRNGKey(0), r0.shape, r0.dtype), jnp.asarray(static.box))

@@ -57,9 +57,9 @@ def height_spread(h: np.ndarray, r_end: np.ndarray, box_xy) -> dict:
 
 def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral: int,
         background_pressure: float = 0.0) -> dict:
-    from jaxsph import rigid
-    from jaxsph import validation_rollers as VR
-    from jaxsph.fluid import tait_pressure
+    from jaxsph.colloids import rigid
+    from jaxsph.validation import rollers as VR
+    from jaxsph.sph.fluid import tait_pressure
     from jaxsph.scenes import roller_cases
 
     sc = roller_cases.roller_ensemble(n_colloids=n_colloids, n_lateral=n_lateral, pressure_closure=closure,

@@ -10,7 +10,7 @@ then summarise it (a partial ``ensemble_w.h5.partial`` of a run still going work
     python benchmarks/roller_ensemble_run.py ensemble_w.h5 [--skip 1] [--out JSON] [--png PNG]
 
 Prints one JSON object (``benchmarks/_report.py``): the run (particles, dt, steps, periods done,
-wall time = finished - created), and ``jaxsph.ensemble.analyse_run``'s means after the first
+wall time = finished - created), and ``jaxsph.analysis.ensemble.analyse_run``'s means after the first
 ``--skip`` field periods and over the second half of the rest (phi_R, centre speed / (omega a),
 spin / omega, slipping factor, heights and lift, closest approach, stroboscopic cos(theta)),
 plus the per-snapshot series. ``--png`` plots phi_R, slip and the heights against t / T.
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="write the JSON here too")
     ap.add_argument("--png", default=None, help="plot the series here")
     args = ap.parse_args(argv)
-    from jaxsph.ensemble import analyse_run
+    from jaxsph.analysis.ensemble import analyse_run
     from jaxsph.errors import InputError
 
     try:

@@ -35,7 +35,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxsph import observables as obs  # noqa: E402
+from jaxsph.analysis import observables as obs  # noqa: E402
 from jaxsph import reduced as R  # noqa: E402
 from jaxsph import sweep  # noqa: E402
 

@@ -31,7 +31,7 @@ import _report  # noqa: E402
 
 
 def _force_z(sc):
-    from jaxsph.validation_rollers import initial_hydro_force
+    from jaxsph.validation.rollers import initial_hydro_force
 
     return float(initial_hydro_force(sc)[0, 2])
 

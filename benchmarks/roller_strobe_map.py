@@ -43,7 +43,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxsph import observables as obs  # noqa: E402
+from jaxsph.analysis import observables as obs  # noqa: E402
 from jaxsph import reduced as R  # noqa: E402
 from jaxsph import sweep, units  # noqa: E402
 

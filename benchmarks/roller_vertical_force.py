@@ -54,9 +54,9 @@ def main():
                     help="constant pressure added to the Tait pressure, in units of rho0 c0^2 (scene option)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    from jaxsph import validation_rollers as VR
+    from jaxsph.validation import rollers as VR
     from jaxsph.scenes import roller_cases
-    from jaxsph import contact, rigid
+    from jaxsph.colloids import contact, rigid
 
     sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
                                     box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
@@ -106,8 +106,8 @@ def _fluid_under(state, static, params):
     in x, y), outside the sphere: particle count and mean density over rho0 (= 1 in these units);
     and the mean Tait pressure of the fluid within 2 a of its centre (the pressure level whose
     missing gap share pushes it into the wall without ``pressure_closure``) and of all the fluid."""
-    from jaxsph import state as S
-    from jaxsph.fluid import tait_pressure
+    from jaxsph.sph import state as S
+    from jaxsph.sph.fluid import tait_pressure
 
     P = state.sim.particles
     r, rho = np.asarray(P.r, np.float64), np.asarray(P.rho, np.float64)
@@ -126,7 +126,7 @@ def _fluid_under(state, static, params):
 def _lane_flow(state, static, omega, z_wall):
     """Mean fluid velocity along roller 0's in-plane velocity, over w a (a = 1), in its half of the
     pair cell, per 1 a band of height above the bottom wall ("0-1 a", ...) and over the whole lane."""
-    from jaxsph import state as S
+    from jaxsph.sph import state as S
 
     P = state.sim.particles
     r, v = np.asarray(P.r, np.float64), np.asarray(P.v, np.float64)

@@ -64,7 +64,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _report import emit, machine  # noqa: E402
 
-from jaxsph import observables as obs  # noqa: E402
+from jaxsph.analysis import observables as obs  # noqa: E402
 from jaxsph import reduced as R  # noqa: E402
 from jaxsph import units  # noqa: E402
 

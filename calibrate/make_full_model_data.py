@@ -103,9 +103,9 @@ def main(argv=None):
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args(argv)
 
-    from jaxsph import contact
+    from jaxsph.colloids import contact
     from jaxsph.scenes import roller_cases
-    from jaxsph.validation_rollers import roller_dt, run_roller, unwrap_track
+    from jaxsph.validation.rollers import roller_dt, run_roller, unwrap_track
 
     kw = dict(n_radius=args.n_radius, lam=args.lam, omega_tau=args.omega_tau)
     sc = roller_cases.single_roller(**kw)
@@ -167,7 +167,7 @@ def main(argv=None):
         f"s/a = {s_rest:.4f} (gap delta/a = {gap:.4f}; exact sphere-wall Stokes resistances there: f_tt = {tt:.4f}, "
         f"f_tr = {tr:.4f}, f_rr = {rr:.4f}).",
         "Caveat: ONE roller per periodic cell: its spinning drags the fluid between the walls like a belt "
-        "(jaxsph.validation_rollers docstring), which the rolling speed here includes.",
+        "(jaxsph.validation.rollers docstring), which the rolling speed here includes.",
         f"Run: dt = {dt:.6g}, {period / dt:.1f} steps per period, {n} steps ({args.periods:g} periods), "
         f"{wall:.0f} s wall on 2 shared CPU cores.",
         f"Samples: periods {args.skip}..{n_per} (t = {args.skip} T .. {n_per} T); sub-interval boundaries at the steps "

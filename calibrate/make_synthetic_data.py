@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from jaxsph import calibration as C
-from jaxsph import piv
+from jaxsph.analysis import piv
 
 
 def main(argv=None):

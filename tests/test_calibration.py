@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from jaxsph import calibration as C
-from jaxsph import piv
+from jaxsph.analysis import piv
 
 TRUTH = {"alpha_s": 0.3, "alpha_t": 1.131e-6, "alpha_r": 5.429e-15}
 CHEAP = "steps_per_period = 20\nn_sub = 5"  # coarser steps: gradient tests only
@@ -184,7 +184,8 @@ def test_loss_gradient_matches_central_differences(tmp_path, x64):
     calibration's windows. Tolerance 1e-3 relative per parameter; step 1e-6 in z. The loss
     includes the rotational-order target phi_R; its residual is checked against
     observables.rotational_order of the windows' trajectories."""
-    from jaxsph import observables, reduced
+    from jaxsph.analysis import observables
+    from jaxsph import reduced
 
     p = small_campaign(tmp_path, n=6, n_windows=2, dtype=jnp.float64, model_extra=CHEAP, phi_r_sigma=0.05)
     camp = C.load_campaign(p)

@@ -2,7 +2,7 @@
 (periodic-array drag, sedimentation, confined shear spin, rotating disk and sphere), the rigid
 co-rotation identity behind the torque, angular-momentum drift, and bad colloid input.
 
-Measured numbers are recorded in the ``jaxsph.validation_colloids`` docstring."""
+Measured numbers are recorded in the ``jaxsph.validation.colloids`` docstring."""
 
 import math
 
@@ -11,10 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import neighbors, rigid, validation_colloids as vc
+from jaxsph.sph import neighbors
+
+from jaxsph.colloids import rigid
+
+from jaxsph.validation import colloids as vc
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import colloid_cases as cc
-from jaxsph.timestep import time_step_limits
+from jaxsph.sph.timestep import time_step_limits
 
 
 # ----------------------------------------------------------------------------- references

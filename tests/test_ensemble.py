@@ -1,4 +1,4 @@
-"""`jaxsph.ensemble.analyse_run` on a tiny full-model roller ensemble run by `jaxsph run`."""
+"""`jaxsph.analysis.ensemble.analyse_run` on a tiny full-model roller ensemble run by `jaxsph run`."""
 
 import math
 
@@ -8,7 +8,7 @@ import pytest
 
 from jaxsph import cli
 from jaxsph import io as jio
-from jaxsph.ensemble import analyse_run
+from jaxsph.analysis.ensemble import analyse_run
 from jaxsph.errors import InputError
 
 TINY = """

@@ -5,9 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import neighbors, scenes
-from jaxsph.integrate import Simulator, make_rollout
-from jaxsph.timestep import time_step_limits
+from jaxsph.sph import neighbors
+
+from jaxsph import scenes
+from jaxsph.sph.integrate import Simulator, make_rollout
+from jaxsph.sph.timestep import time_step_limits
 
 
 def _momentum(state):
@@ -96,7 +98,7 @@ def test_vmap_over_viscosity_equals_separate_runs():
 
 def test_user_dt_above_limit_is_refused():
     from jaxsph.errors import ConfigError
-    from jaxsph.timestep import choose_dt
+    from jaxsph.sph.timestep import choose_dt
 
     sc = scenes.taylor_green(n=16)
     lim = time_step_limits(sc.state, sc.params, sc.static)
@@ -114,7 +116,7 @@ def _sph_volume(state, nf):
 def test_conserve_volume_rescales_all_densities_by_one_factor(x64):
     """fluid.conserve_volume: sum m / rho comes back to its old value, and every density is
     changed by the same relative amount (so the local pressure differences are not reshaped)."""
-    from jaxsph.fluid import conserve_volume
+    from jaxsph.sph.fluid import conserve_volume
 
     rng = np.random.default_rng(3)
     mass = jnp.asarray(rng.uniform(0.5, 1.5, 500))

@@ -14,7 +14,7 @@ from jaxsph import cli
 from jaxsph import io as jio
 from jaxsph.config import parse_config
 from jaxsph.errors import InputError
-from jaxsph.state import make_params, make_particles, make_state
+from jaxsph.sph.state import make_params, make_particles, make_state
 
 CFG = """
 [scene]

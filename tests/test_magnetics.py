@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import magnetics as mag
+from jaxsph.colloids import magnetics as mag
 from jaxsph import units
 
 MU0 = 4e-7 * math.pi
@@ -17,7 +17,7 @@ M_TABLE2 = 2e-8  # 2e-5 emu in A m^2
 def ref_force_field(pos, m):
     """Independent double loop (numpy float64) of the SI formulas in DESIGN.md Sec. 3 (the
     reference of ``jaxsph validate dipole_pair``; it does not use ``magnetics``)."""
-    from jaxsph.validation_colloids import dipole_reference
+    from jaxsph.validation.colloids import dipole_reference
 
     return dipole_reference(pos, m)
 
@@ -181,7 +181,7 @@ def test_gradients_finite_with_coincident_self_pair_and_jit_vmap():
 
 def test_dipole_pair_validation_case(x64):
     """`jaxsph validate dipole_pair`: lab units in, DESIGN's 5.79e-7 N and 2x, random pairs."""
-    from jaxsph.validation_colloids import dipole_pair
+    from jaxsph.validation.colloids import dipole_pair
 
     res = dipole_pair()
     assert res["passed"] and res["error"] < 1e-6
@@ -202,7 +202,7 @@ def test_pair_terms_use_the_minimum_image_in_a_periodic_box():
     interact as the same pair 0.6 d apart in the open; along an open axis nothing wraps."""
     import jax.numpy as jnp
 
-    from jaxsph import magnetics as M
+    from jaxsph.colloids import magnetics as M
 
     d = 1.2e-4
     m = jnp.asarray([[0.0, 0.0, 2e-8], [0.0, 0.0, 2e-8]])

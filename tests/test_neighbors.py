@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import neighbors
+from jaxsph.sph import neighbors
 
 
 def _static(box, cutoff, n):

@@ -1,4 +1,4 @@
-"""Observables (jaxsph.observables) against constructed inputs with known answers.
+"""Observables (jaxsph.analysis.observables) against constructed inputs with known answers.
 
 Each test builds an input whose observable is known in closed form (a rigid rotation, a
 uniform flock, a ring of particles, a sinusoid) and checks the value with a stated
@@ -11,8 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import observables as obs
-from jaxsph import observe
+from jaxsph.analysis import observables as obs
+from jaxsph.analysis import observe
 
 
 def ring(n, radius, centre=(0.0, 0.0), phase=0.0):

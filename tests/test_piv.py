@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from jaxsph import piv
+from jaxsph.analysis import piv
 from jaxsph.errors import InputError
 
 NX, NY = 6, 4
@@ -464,7 +464,7 @@ def lamb_oseen_field(xc=0.13e-3, yc=-0.08e-3, gamma=2e-6, core=0.4e-3, n=41, T=3
 
 
 def test_find_vortex_centre_and_field_profile():
-    from jaxsph import observe
+    from jaxsph.analysis import observe
 
     f, (xc, yc), Vtrue = lamb_oseen_field()
     h = f.x[1] - f.x[0]
@@ -482,7 +482,7 @@ def test_particle_observation_operators_solid_body():
     import jax
     import jax.numpy as jnp
 
-    from jaxsph import observe
+    from jaxsph.analysis import observe
 
     rng = np.random.default_rng(1)
     W = 3.0  # 1/s

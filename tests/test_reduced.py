@@ -206,7 +206,7 @@ def test_spinner_field_matrix_matches_the_pair_sum(x64):
     u = jnp.stack([jnp.cos(phi), jnp.sin(phi)], axis=-1)
     t_xy, _ = R._dipole_field_matrices(R._roller_pairs(s0.r), p)
     b = (t_xy @ u.reshape(-1)).reshape(-1, 2)
-    from jaxsph import magnetics as mag
+    from jaxsph.colloids import magnetics as mag
     np.testing.assert_allclose(np.asarray(b), np.asarray(mag.dipole_fields(s0.r, p.moment * u)), rtol=1e-12)
 
 
@@ -258,7 +258,7 @@ def test_spinner_pair_at_rest_in_a_converging_flow(x64):
     V = -20 r /s come to rest where the contact force balances the drag,
     F = alpha_t V, whatever dt: the gap is the same at dt = 4e-4, 1e-4 and 2.5e-5 s. (Solving
     for v - V instead gave a force (alpha_t + dt k)/alpha_t too large: 16x at 4e-4 s.)"""
-    from jaxsph import magnetics as mag
+    from jaxsph.colloids import magnetics as mag
 
     gaps = []
     for spp in (25, 100, 400):  # f = 100 Hz: dt = 4e-4, 1e-4, 2.5e-5 s
@@ -615,7 +615,7 @@ def _pendulum_strobe(lam, w_tau, th0, w0, n_periods, spp=200):
 
 def _locked_bands(c, width=0.05):
     """Sorted distinct mean cos(theta) (rounded to ``width``) of the phase-locked starts, and the locked fraction."""
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     c = c[c.shape[0] // 2:]
     locked = obs.phase_locked(c)
@@ -714,7 +714,7 @@ def test_per_step_pair_pass_matches_magnetics(x64):
     forces) equals magnetics.dipole_fields / dipole_forces + steric_forces on the 3D centres,
     and the Cholesky solve of the implicit step (with its implicit derivative) equals a dense
     LU solve of the same matrix, values and gradients."""
-    from jaxsph import magnetics as mag
+    from jaxsph.colloids import magnetics as mag
 
     s0, p, st = R.rollers_scene(n=12, disc_radius=5e-4, seed=4, dtype=jnp.float64)
     pos3 = R.roller_positions3(s0.r, p.radius)
@@ -758,5 +758,5 @@ def test_clock_stays_on_the_step_grid_over_long_runs():
     t = np.asarray(tr.t, float)
     k = np.arange(1, 801)
     assert np.max(np.abs(t * 60.0 - k)) < 1e-3
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
     assert obs.stroboscopic_frames(t, 60.0).size == 800

@@ -1,4 +1,4 @@
-"""The unbatched ("sequential") Cholesky of reduced._spd_solver (jaxsph.seq_linalg).
+"""The unbatched ("sequential") Cholesky of reduced._spd_solver (jaxsph.reduced.seq_linalg).
 
 With several CPU host devices jaxlib's batched LAPACK kernels hung the sharded sweeps (see
 reduced._spd_solve_mode); there the Cholesky factor and solve now stay unbatched under
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from jaxsph import reduced as R
-from jaxsph import seq_linalg
+from jaxsph.reduced import seq_linalg
 from jaxsph.errors import ConfigError
 
 

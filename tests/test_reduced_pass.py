@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import magnetics as mag
+from jaxsph.colloids import magnetics as mag
 from jaxsph import reduced as R
 
 

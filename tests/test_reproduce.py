@@ -83,7 +83,7 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
     lanes box_y = 5 a apart, so straight tracks never come closer than 5 a (at the scene default
     heading 30 deg the periodic lanes pass 1.33 a apart); the paper scale leaves 5 of its 10
     periods out of the means."""
-    from jaxsph import validation_rollers as VR
+    from jaxsph.validation import rollers as VR
     from jaxsph.scenes import roller_cases
 
     sc = roller_cases.single_roller(n_radius=2, **dict(RP.FULL_ROLLER_SETTING))

@@ -7,10 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import rigid, validation_colloids
+from jaxsph.colloids import rigid
+
+from jaxsph.validation import colloids as validation_colloids
 from jaxsph.errors import ConfigError
 from jaxsph.scenes.colloid_cases import colloid_box
-from jaxsph.timestep import time_step_limits
+from jaxsph.sph.timestep import time_step_limits
 
 
 def _sim(sc, **kw):
@@ -152,7 +154,7 @@ def test_conserve_volume_stops_the_mean_pressure_rise_around_a_spun_disk():
     the disk, which a uniform pressure does not change, is the same within 0.5 % (measured 0.04 %)."""
     import dataclasses
 
-    from jaxsph.fluid import tait_pressure
+    from jaxsph.sph.fluid import tait_pressure
     from jaxsph.scenes.colloid_cases import rotating_sphere
 
     out = {}

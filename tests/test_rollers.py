@@ -8,7 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import contact, magnetics, neighbors, rigid, timestep, validation
+from jaxsph.colloids import contact, magnetics, rigid
+
+from jaxsph.sph import neighbors, timestep
+
+from jaxsph import validation
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import roller_cases
 
@@ -205,7 +209,7 @@ def test_contact_without_lubrication_has_finite_gradients():
 def test_roller_displacement_gradients_match_finite_differences(x64):
     """d(displacement along the heading after 100 steps)/d(B0, nu), coarse 3D roller
     (a = 2 dx, 4 x 4 x 2.5 a box: 704 particles), float64, against central differences."""
-    from jaxsph.validation_rollers import roller_dt
+    from jaxsph.validation.rollers import roller_dt
 
     sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype="float64")
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
@@ -322,7 +326,7 @@ def test_stokes_model_tends_to_the_leading_log_film_for_thin_films():
 def test_wall_rolling_scene_holds_the_height_and_rolls_forward():
     """Per-axis translation flags: a spun sphere held at its height moves along a Omega x z only
     (a = 2 dx, 40 steps); its spin stays at the prescribed value."""
-    from jaxsph.validation_colloids import advance_recorded
+    from jaxsph.validation.colloids import advance_recorded
 
     sc = roller_cases.wall_rolling(n_radius=2, box_x=4.0, box_y=4.0, box_z=3.0, pair=False)
     assert sc.bodies.free_trans.shape == (1, 3)
@@ -461,7 +465,7 @@ def test_roller_track_is_unwrapped_across_the_periodic_cell():
     """A roller moving at constant velocity through a 6 x 5 periodic cell: the wrapped record
     (positions modulo the box) is made continuous again, so the chord, speed and straightness of
     analyse_roller see the real path (a wrapped track had a ~2x lateral deviation)."""
-    from jaxsph.validation_rollers import analyse_roller, unwrap_track
+    from jaxsph.validation.rollers import analyse_roller, unwrap_track
 
     box = (6.0, 5.0, 12.0)
     t = np.linspace(0.0, 4.0, 401)
@@ -482,7 +486,7 @@ def test_roller_speed_is_reported_period_by_period():
     """A roller that speeds up at each period boundary (speed k + 1 in period k, along x): the
     per-period speeds over w a are (k + 1) / (2 pi) (period 1, a = 1), and the windowed speed from
     period 1 on is their mean; a slip that is still drifting shows in the list."""
-    from jaxsph.validation_rollers import analyse_roller
+    from jaxsph.validation.rollers import analyse_roller
 
     t = np.linspace(0.0, 4.0, 801)
     x = np.where(t < 1, t, 0.0)
@@ -508,7 +512,7 @@ def test_pair_closest_approach_uses_the_minimum_image_and_flags_a_met_pair():
     a 10-wide cell), running opposite ways along x in a 6-wide cell, meet head on at t = 1.5:
     the closest approach is 1.5 a (minimum image), and the report row says the pair met."""
     from jaxsph.reproduce import _slip_caveats
-    from jaxsph.validation_rollers import pair_closest_approach
+    from jaxsph.validation.rollers import pair_closest_approach
 
     t = np.linspace(0.0, 3.0, 3001)
     box = (6.0, 10.0, 5.0)
@@ -532,7 +536,7 @@ def test_wall_rolling_reference_adds_the_contact_friction_that_friction_forces_e
     8 pi mu a^3) are the resistances that friction_forces exerts on a held sphere (load factor 1):
     spun at Omega y (force along +x, torque against the spin) or translated at U x (force against
     U, torque along +y)."""
-    from jaxsph.validation_rollers import wall_rolling_reference
+    from jaxsph.validation.rollers import wall_rolling_reference
 
     zeta, mu, a, gap = 0.83, 1.3, 1.0, 0.1
     wall = contact.make_wall(0.0, 0.0, h_res=1.0, lubrication="film", friction=zeta, friction_height=a * (1 + gap),
@@ -563,7 +567,7 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
     np.testing.assert_allclose(m[1], m[0] * [-1.0, -1.0, 1.0], rtol=1e-6)
     np.testing.assert_allclose(m[0], np.asarray(one.bodies.moment_body, np.float64)[0], rtol=1e-6)
     assert two.static.n_colloid == 2 * one.static.n_colloid and two.static.n_fluid == 2 * one.static.n_fluid
-    from jaxsph import state as S
+    from jaxsph.sph import state as S
 
     P = two.state.sim.particles
     r = np.asarray(P.r, np.float64)[np.asarray(P.kind) == S.FLUID]
@@ -574,7 +578,7 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
 
 def _initial_hydro_force_z(sc):
     """Vertical SPH force on each colloid of a scene's initial state."""
-    from jaxsph.validation_rollers import initial_hydro_force
+    from jaxsph.validation.rollers import initial_hydro_force
 
     return initial_hydro_force(sc)[:, 2]
 

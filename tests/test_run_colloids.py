@@ -28,7 +28,7 @@ def _cfg(tmp_path, t_end=0.6, dt="dt = 0.01", name="sed.toml"):
 
 def _direct(n_steps, dt, chunk):
     """The same scene stepped by rigid.CoupledSimulator directly, in the driver's chunks."""
-    from jaxsph import rigid
+    from jaxsph.colloids import rigid
     from jaxsph.scenes import sedimentation
 
     sc = sedimentation(n_radius=3, box_ratio=6.0)

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import observables as obs
+from jaxsph.analysis import observables as obs
 from jaxsph import reduced as R
 
 

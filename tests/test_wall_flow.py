@@ -1,4 +1,4 @@
-"""The no-slip-wall Stokes flow of point forces and torques (jaxsph.wall_flow), float64.
+"""The no-slip-wall Stokes flow of point forces and torques (jaxsph.colloids.wall_flow), float64.
 
 Checks the Green's function against properties it must have whatever its closed form: zero on
 the wall, divergence-free, reciprocal (G_ij(x, y) = G_ji(y, x), Lorentz), the free Oseen tensor
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxsph import reduced as R
-from jaxsph import wall_flow as W
+from jaxsph.colloids import wall_flow as W
 
 A = 60e-6  # roller radius [m]
 

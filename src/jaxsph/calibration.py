@@ -812,9 +812,9 @@ class Forward:
         return p._replace(**{k: jnp.asarray(v, p.f.dtype) for k, v in theta.items()})
 
     def observe(self, traj):
-        from jaxsph import observe as ob
+        from jaxsph.analysis import observe as ob
 
-        from jaxsph import observables
+        from jaxsph.analysis import observables
 
         r = traj.r[self.n_relax:]
         v = traj.v[self.n_relax:]
@@ -850,7 +850,7 @@ def data_vectors(camp: Campaign, data):
             raise ConfigError("data: either all profile files carry sigma or none does")
         sig = np.concatenate([p.sigma for p in profs]) if all(given) else None
         return target, sig, np.isfinite(target)
-    from jaxsph.piv import time_average
+    from jaxsph.analysis.piv import time_average
 
     mu, mv, n, su, sv = time_average(data)
     target = np.concatenate([mu.ravel(), mv.ravel()])
@@ -863,7 +863,7 @@ def data_vectors(camp: Campaign, data):
 
 def load_data(camp: Campaign):
     """Profiles {component: RadialProfile} (kind profile) or a PIVField (kind field)."""
-    from jaxsph import piv
+    from jaxsph.analysis import piv
 
     d = camp.data
     units = {k: d[k] for k in ("length_unit", "velocity_unit") if d[k]}

@@ -64,9 +64,11 @@ def compilation_cache_dir():
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    # one OpenBLAS thread for jaxlib's LAPACK calls (see jaxsph.reduced); before any import
-    # that could load scipy's OpenBLAS
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # malloc thresholds and one OpenBLAS thread (jaxsph.process); before any import that
+    # could load scipy's OpenBLAS
+    from jaxsph import process
+
+    process.configure()
     cache = compilation_cache_dir()
     if cache is not None:
         import jax

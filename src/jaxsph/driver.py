@@ -8,7 +8,7 @@ What a run does:
    ``n_steps = ceil(t_end / dt)`` so the run ends exactly at ``t_end``;
    Scenes with rigid colloids (``jaxsph.scenes.COLLOID_SCENES``: ``single_roller``,
    ``roller_ensemble``, ``sedimentation``, ...) run the coupled fluid-colloid step of
-   ``jaxsph.rigid``; their limits add the field and contact limits of
+   ``jaxsph.colloids.rigid``; their limits add the field and contact limits of
    ``timestep.colloid_time_step_limits``, with the colloid speed bound 2 pi f a_max when an
    AC field drives them (a roller's no-slip rolling speed), and after every chunk the run
    checks the limits that move during a run (contact range with the fastest colloid speed of
@@ -150,7 +150,7 @@ class _CoupledRun:
     def __init__(self, scene, dt, *, check_limits=True):
         import jax
 
-        from jaxsph import rigid
+        from jaxsph.colloids import rigid
 
         self.static, self.params, self.bodies, self.ext = scene.static, scene.params, scene.bodies, scene.ext
         self._sim = rigid.CoupledSimulator(scene.static, scene.bodies, scene.params, scene.ext, dt,
@@ -172,7 +172,7 @@ class _CoupledRun:
         return self._prime(state, nbrs, self.params, self.ext)
 
     def limits(self, state, speed: float = 0.0) -> dict:
-        from jaxsph.timestep import colloid_time_step_limits
+        from jaxsph.sph.timestep import colloid_time_step_limits
 
         return colloid_time_step_limits(state, self.params, self.static, self.bodies, self.ext,
                                         speed=max(self.speed_bound, speed))
@@ -240,8 +240,8 @@ def _max_colloid_speed(cs):
 
 def _make_runner(scene, dt):
     """The stepping driver for a fluid ``Scene`` or a ``ColloidScene``."""
-    from jaxsph.integrate import Simulator
-    from jaxsph.rigid import ColloidScene
+    from jaxsph.sph.integrate import Simulator
+    from jaxsph.colloids.rigid import ColloidScene
 
     if isinstance(scene, ColloidScene):
         return _CoupledRun(scene, dt)
@@ -251,7 +251,7 @@ def _make_runner(scene, dt):
 def _limits(runner, state) -> dict:
     if isinstance(runner, _CoupledRun):
         return runner.limits(state)
-    from jaxsph.timestep import time_step_limits
+    from jaxsph.sph.timestep import time_step_limits
 
     return time_step_limits(state, runner.params, runner.static)
 
@@ -289,7 +289,7 @@ def _describe_scene(cfg, static, state) -> str:
 
 
 def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
-    from jaxsph.timestep import choose_dt
+    from jaxsph.sph.timestep import choose_dt
 
     scene = _build_scene(cfg)
     static, params = scene.static, scene.params
@@ -455,7 +455,7 @@ def _partial_marked_complete(path, run_id: str) -> bool:
 
 
 def _pressure(state, params):
-    from jaxsph.fluid import tait_pressure
+    from jaxsph.sph.fluid import tait_pressure
 
     return tait_pressure(jio.fluid_state(state).particles.rho, params)
 
@@ -527,7 +527,7 @@ def writer_snapshots(path) -> int:
 
 def _describe_limits(limits: dict) -> str:
     try:
-        from jaxsph.timestep import describe, describe_colloid
+        from jaxsph.sph.timestep import describe, describe_colloid
 
         return describe_colloid(limits) if "field" in limits else describe(limits)
     except ImportError:  # pragma: no cover

@@ -31,7 +31,7 @@ water (bulk Stokes drags, alpha_s = 0.3 as an *input*); with these values it is 
 to show the gas -> flock -> vortex order (reduced.py 'Known limits'), and the report says
 so where the numbers disagree: no result is tuned to match. The reduced model has no fluid: fig6, fig8a's
 fluid profile and fig9b/c draw the fluid field its vortex's rollers would drive as point forces and
-torques above the no-slip wall (:mod:`jaxsph.wall_flow`, a Stokes far-field picture, ``MODEL_WALL_FLOW``),
+torques above the no-slip wall (:mod:`jaxsph.colloids.wall_flow`, a Stokes far-field picture, ``MODEL_WALL_FLOW``),
 not the full model's field. Phase settings: flocking
 35 Hz / 50 Oe and vortex 40 Hz / 50 Oe are the paper's; the paper gives no setting for the
 gas (only that it turns into flocking as f increases), we use 20 Hz / 50 Oe
@@ -274,8 +274,8 @@ class Runs:
         """Full model: one roller on the bottom wall (validation_rollers' scene, step and analysis)."""
         import inspect
 
-        from jaxsph import state as S
-        from jaxsph import validation_rollers as VR
+        from jaxsph.sph import state as S
+        from jaxsph.validation import rollers as VR
         from jaxsph.scenes import roller_cases
         from jaxsph.validation import progress_named
 
@@ -486,7 +486,7 @@ def fig2(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig3(runs: Runs, out_dir) -> FigureResult:
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     run = runs.spinners("spinners")
     om, _ = _spinner_period_means(run)
@@ -510,7 +510,7 @@ def fig3(runs: Runs, out_dir) -> FigureResult:
 
 # ============================================================================ roller figures
 def _roller_stats(run):
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     tr = run["traj"]
     phi = np.asarray(obs.rotational_order(tr.r, tr.v))
@@ -519,7 +519,7 @@ def _roller_stats(run):
 
 
 def fig5(runs: Runs, out_dir) -> FigureResult:
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     run = runs.rollers("flock")
     tr = run["traj"]
@@ -540,7 +540,7 @@ def fig5(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig7(runs: Runs, out_dir) -> FigureResult:
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     # criteria on the time mean of |phi_R| (the sweep's phi_R): a flock's phi_R changes sign as
     # flocks form and break, so its signed mean tends to 0 over a long run
@@ -588,7 +588,7 @@ def _slip_caveats(res) -> str:
 
 
 def fig8(runs: Runs, out_dir) -> FigureResult:
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     run = runs.rollers("vortex")
     tr = run["traj"]
@@ -666,7 +666,7 @@ def eye_spectrum(run: dict) -> dict:
     ``prominence`` (power over the median power), ``is_peak`` (an oscillation, not a drift: a
     maximum above the lowest bins, > 3x the median, no higher neighbour), the eye's ``rms``
     excursion [m] and the cloud's ``rotation_frequency`` |Omega| / 2 pi [Hz]."""
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     tr = run["traj"]
     eye = np.asarray(obs.vortex_eye(tr.r))
@@ -718,7 +718,7 @@ SYNC_CRITERIA = {"gas": ("uncorrelated: not synchronised", lambda x: x < 0.1, "c
 
 
 def fig11(runs: Runs, out_dir) -> FigureResult:
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     expected = {"gas": (0, "uniform"), "flock": (2, "two bands"), "vortex": (1, "one band")}
     rows, numbers, data = [], {}, {}
@@ -818,7 +818,7 @@ def fig4(runs: Runs, out_dir) -> FigureResult:
 
 
 # ============================================================================ vortex fluid field (fig6, fig8a, fig9b/c)
-MODEL_WALL_FLOW = ("reduced + wall Stokes flow (jaxsph.wall_flow: each roller a point force 6 pi mu a v and torque "
+MODEL_WALL_FLOW = ("reduced + wall Stokes flow (jaxsph.colloids.wall_flow: each roller a point force 6 pi mu a v and torque "
                    "8 pi mu a^3 Omega with Blake's wall images; not the SPH field)")
 FLOW_HEIGHT = 3.0  # maps and the fluid profile at this height above the wall, in radii (the rollers' tops are at 2)
 FLOW_PROFILE_FRAMES = 20  # frames of the second half the fluid profile is averaged over
@@ -839,7 +839,7 @@ def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
     import jax
     import jax.numpy as jnp
 
-    from jaxsph import wall_flow as WF
+    from jaxsph.colloids import wall_flow as WF
 
     tr = run["traj"]
     a, alpha_s = run["radius"], run["alpha_s"]
@@ -898,7 +898,7 @@ def _vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
 
 def _flow_note(fl) -> str:
     return (f"Fluid field: the reduced vortex's rollers (second half; maps: the last frame) as point forces and torques "
-            f"above the no-slip wall (jaxsph.wall_flow; the rolling rate from v = alpha_s a Omega x z with alpha_s = "
+            f"above the no-slip wall (jaxsph.colloids.wall_flow; the rolling rate from v = alpha_s a Omega x z with alpha_s = "
             f"{fl['alpha_s']:g}), evaluated {FLOW_HEIGHT:g} a above the wall, above the rollers' tops. A Stokes "
             "(inertia-free) far-field picture: near a roller (a few radii) it is not the flow around a sphere, and an "
             "azimuthal forcing drives no axisymmetric overturning without inertia, so its vertical flow is the rollers' "
@@ -1105,7 +1105,7 @@ def _plot_fig9_flow(fl, out_dir):
 
 
 def _plot_fig5(run, out_dir):
-    from jaxsph import observables as obs
+    from jaxsph.analysis import observables as obs
 
     plt = _plt()
     tr = run["traj"]

@@ -62,7 +62,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import observables as obs
+from jaxsph.analysis import observables as obs
 from jaxsph import reduced as R
 from jaxsph import units
 from jaxsph.errors import ConfigError

@@ -1,4 +1,4 @@
-"""Scene builders with rigid colloids (see ``jaxsph.rigid``); they return ``rigid.ColloidScene``.
+"""Scene builders with rigid colloids (see ``jaxsph.colloids.rigid``); they return ``rigid.ColloidScene``.
 
 Nondimensional unless stated: body radius a = 1, fluid density rho0 = 1, kinematic viscosity
 nu = 1 (so mu = 1). Particles sit on the cell-centred lattice of spacing dx = a / n_radius;
@@ -30,10 +30,10 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import rigid
+from jaxsph.colloids import rigid
 from jaxsph.errors import ConfigError
 from jaxsph.scenes.fluid_cases import (H_OVER_DX, _common, _int_at_least, _nonneg, _positive, lattice)
-from jaxsph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
+from jaxsph.sph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
 
 
 def _assemble(fluid_r, fluid_v, wall_r, wall_v, member_r, member_v, rho0, dx, dim, dtype):
@@ -57,7 +57,7 @@ def _finish(name, dim, fluid_r, fluid_v, wall_r, wall_v, centres, radii, members
     P, (n_f, n_w, n_c) = _assemble(fluid_r, fluid_v, wall_r, wall_v, np.asarray(r_m), np.asarray(v_m), rho0,
                                    dx, dim, dtype)
     params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0] * dim, dtype=dtype)
-    from jaxsph.kernels import get_kernel
+    from jaxsph.sph.kernels import get_kernel
 
     static = Static(dim=dim, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
                     periodic=tuple(periodic), kernel=kernel, dx=dx, cutoff=get_kernel(kernel).support * h,

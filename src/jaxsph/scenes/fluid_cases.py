@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsph.errors import ConfigError
-from jaxsph.kernels import KERNELS, get_kernel
-from jaxsph.state import FLUID, WALL, Scene, Static, make_params, make_particles, make_state
+from jaxsph.sph.kernels import KERNELS, get_kernel
+from jaxsph.sph.state import FLUID, WALL, Scene, Static, make_params, make_particles, make_state
 
 # default smoothing length in units of dx, per kernel
 H_OVER_DX = {"cubic": 1.3, "quintic": 1.0, "wendland_c2": 1.3}

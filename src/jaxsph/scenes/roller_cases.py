@@ -1,6 +1,6 @@
 """3D roller scenes of the full model: magnetic spheres on a flat no-slip bottom wall, driven
 by a vertical AC field B0 sin(2 pi f t) z (driven by ``rigid.CoupledSimulator``; see
-``jaxsph.validation_rollers`` and ``benchmarks/bench_colloids.py``).
+``jaxsph.validation.rollers`` and ``benchmarks/bench_colloids.py``).
 
 Geometry: fluid between Adami no-slip walls at z = 0 (bottom) and z = H (lid), periodic in
 x and y; gravity -g z on fluid and colloids (buoyancy comes from the fluid pressure; the
@@ -53,11 +53,11 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import contact, rigid
+from jaxsph.colloids import contact, rigid
 from jaxsph.errors import ConfigError
-from jaxsph.kernels import get_kernel
+from jaxsph.sph.kernels import get_kernel
 from jaxsph.scenes.fluid_cases import H_OVER_DX, _common, _flag, _int_at_least, _nonneg, _positive, lattice
-from jaxsph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
+from jaxsph.sph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
 
 
 class RollerDrive(dict):
@@ -130,7 +130,7 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
                     periodic=periodic, kernel=kernel, dx=dx, cutoff=cutoff, name=name,
                     pressure_closure=pressure_closure, conserve_volume=conserve_volume)
     if not with_colloids:
-        from jaxsph.state import Scene
+        from jaxsph.sph.state import Scene
 
         return Scene(make_state(P), params, static)
     weight = (density_ratio - 1.0) * rho0 * 4.0 / 3.0 * math.pi * radius**3 * g
@@ -183,7 +183,7 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
     degrees from z towards the horizontal direction ``heading`` (degrees from x).
-    lubrication, h_res: the unresolved-gap model of ``jaxsph.contact`` ('film' by default: the leading-log
+    lubrication, h_res: the unresolved-gap model of ``jaxsph.colloids.contact`` ('film' by default: the leading-log
     inner region up to h_res = a; 'stokes'; 'off' (or False)); h_res in units of a (h_res = 1/n_radius
     is the first version's film up to dx). wall_friction: zeta of the optional contact friction with the
     substrate (``contact`` docstring, 3.; 0 = off, the default), load factor 1 at the rest height;

@@ -34,13 +34,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxsph import neighbors
-from jaxsph.boundaries import wall_extrapolation
+from jaxsph.sph import neighbors
+from jaxsph.sph.boundaries import wall_extrapolation
 from jaxsph.errors import UnstableRunError
-from jaxsph.fluid import (conserve_volume, continuity_rate, momentum_rate, pair_geometry, shifting_displacement,
+from jaxsph.sph.fluid import (conserve_volume, continuity_rate, momentum_rate, pair_geometry, shifting_displacement,
                           tait_pressure)
-from jaxsph.kernels import get_kernel
-from jaxsph.state import Params, SimState, Static
+from jaxsph.sph.kernels import get_kernel
+from jaxsph.sph.state import Params, SimState, Static
 
 
 class Forces(NamedTuple):

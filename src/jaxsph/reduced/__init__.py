@@ -1,7 +1,7 @@
 """Reduced (drag-equivalent) model of magnetic rollers and spinners (DESIGN.md Sec. 2).
 
 Hydrodynamics is replaced by drag coefficients and, for rollers, a slipping factor; the
-magnetic, steric and confinement forces are those of :mod:`jaxsph.magnetics`. SI units.
+magnetic, steric and confinement forces are those of :mod:`jaxsph.colloids.magnetics`. SI units.
 
 Public API (what calibration and sweeps call)
 =============================================
@@ -234,12 +234,6 @@ import dataclasses
 import math
 import os
 
-# The implicit step's Cholesky runs in LAPACK (jaxlib calls scipy's OpenBLAS, loaded at the
-# first LAPACK op). OpenBLAS's own threads then compete with XLA's: on the 2-core CI machine
-# under load a 440 x 440 factorisation took ~800 ms instead of 1 ms with one BLAS thread
-# (N = 220 rollers ran at ~3 steps/s). One BLAS thread unless the user chose otherwise; this
-# must happen before scipy's OpenBLAS loads, i.e. before the first LAPACK call.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from typing import Callable, NamedTuple, Optional
 
 import jax
@@ -249,7 +243,7 @@ import jax.scipy.sparse.linalg  # noqa: F401  (cg, the multi-device CPU fallback
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
-from jaxsph import magnetics as mag
+from jaxsph.colloids import magnetics as mag
 from jaxsph import units
 from jaxsph.errors import ConfigError
 
@@ -703,7 +697,7 @@ def _spd_solve_mode():
     where two factorisations ran at once, see roller_step); with two host devices the sharded
     sweep hung every time (benchmarks/sweep_devices.py: N = 32, 4 x 2 grid, 2 / 2 runs killed
     at 60 s) and a 50-step scan of 128 x 128 solves after 3 repetitions. "sequential": the
-    factor and solve stay unbatched under vmap (jaxsph.seq_linalg: one LAPACK call per member
+    factor and solve stay unbatched under vmap (jaxsph.reduced.seq_linalg: one LAPACK call per member
     in a lax.map, each device mapping over its own shard of the batch), so no kernel waits on
     the pool: the same sweep finished 10 / 10 (~3.4 s each), the sharded alignment-friction
     run 5 / 5, and the 4 x 4, N = 64 sweep on 2 devices matched 1 device to 1.5e-8 in |phi_R|.
@@ -905,7 +899,7 @@ def _spd_solver(a, name=None):
     factor), as jnp.linalg.solve does for LU. Differentiating through cho_factor instead
     made the gradient of a 64 x 64 solve ~700x its forward cost on CPU. ``name``: a
     checkpoint_name for the factor. With several CPU devices (``_spd_solve_mode``) the
-    factor and solve are the unbatched ones of jaxsph.seq_linalg (same LAPACK routines, one
+    factor and solve are the unbatched ones of jaxsph.reduced.seq_linalg (same LAPACK routines, one
     call per vmapped member; the implicit derivative is unchanged), or a matrix-free CG
     (tolerance 1e-8) when JAXSPH_SPD_SOLVE=cg.
     """
@@ -913,7 +907,7 @@ def _spd_solver(a, name=None):
     if mode == "cg":
         return lambda b: jax.scipy.sparse.linalg.cg(lambda v: a @ v, b, x0=b, tol=1e-8, maxiter=500)[0]
     if mode == "sequential":
-        from jaxsph import seq_linalg
+        from jaxsph.reduced import seq_linalg
 
         factor_of, solve_with = seq_linalg.cho_factor, seq_linalg.cho_solve
     else:

@@ -33,8 +33,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxsph.kernels import Kernel, grad_w
-from jaxsph.state import Params, Static
+from jaxsph.sph.kernels import Kernel, grad_w
+from jaxsph.sph.state import Params, Static
 
 ETA2_FACTOR = 0.01  # eta^2 = 0.01 h^2 regularises 1/r^2 in the viscous and diffusion terms
 

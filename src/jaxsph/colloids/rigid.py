@@ -102,14 +102,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import contact, magnetics, neighbors
+from jaxsph.colloids import contact, magnetics
+
+from jaxsph.sph import neighbors
 from jaxsph.errors import ConfigError
-from jaxsph.boundaries import wall_extrapolation
-from jaxsph.fluid import (ETA2_FACTOR, conserve_volume, gather, momentum_rate, pair_geometry, restrict,
+from jaxsph.sph.boundaries import wall_extrapolation
+from jaxsph.sph.fluid import (ETA2_FACTOR, conserve_volume, gather, momentum_rate, pair_geometry, restrict,
                           shifting_displacement, tait_pressure)
-from jaxsph.integrate import Forces, make_terms
-from jaxsph.kernels import get_kernel, w
-from jaxsph.state import COLLOID, Params, SimState, Static
+from jaxsph.sph.integrate import Forces, make_terms
+from jaxsph.sph.kernels import get_kernel, w
+from jaxsph.sph.state import COLLOID, Params, SimState, Static
 
 
 class Colloids(NamedTuple):
@@ -250,7 +252,7 @@ def _cross(a, b):
 def external_forces(col: Colloids, bodies: Bodies, ext: External, params: Params, t, dim):
     """Magnetic (AC field torque m x B, dipole-dipole force and torque), steric,
     confinement and gravity forces/torques on the colloids, plus the bottom-wall contact
-    (``jaxsph.contact``) when ``ext.wall`` is set."""
+    (``jaxsph.colloids.contact``) when ``ext.wall`` is set."""
     nc = col.R.shape[0]
     m = jnp.einsum("nij,nj->ni", rotation(col.orient, dim), bodies.moment_body)
     b_ext = magnetics.ac_field(t, ext.b0, ext.freq, ext.axis)

@@ -293,22 +293,13 @@ import time
 
 import numpy as np
 
-from jaxsph import contact
+from jaxsph.colloids import contact
 from jaxsph.scenes import roller_cases
 from jaxsph.errors import ConfigError
-from jaxsph.timestep import choose_dt, colloid_time_step_limits
-
-
-def _build(*args):
-    from jaxsph.validation import _build as build  # lazy: validation imports this module
-
-    return build(*args)
-
-
-def _result(*args, **kw):
-    from jaxsph.validation import _result as result
-
-    return result(*args, **kw)
+from jaxsph.sph.timestep import choose_dt, colloid_time_step_limits
+from jaxsph.validation.colloids import advance_recorded
+from jaxsph.validation.common import build as _build
+from jaxsph.validation.common import result as _result
 
 
 def roller_dt(sc, drive, user_dt=None):
@@ -321,8 +312,6 @@ def roller_dt(sc, drive, user_dt=None):
 def run_roller(sc, n_steps, dt, chunk=500, index=0):
     """Advance; return the final state and per-step (t, R, Omega, orientation) as float64 arrays,
     of colloid ``index`` (None: all colloids, an extra axis after time)."""
-    from jaxsph.validation_colloids import advance_recorded
-
     sl = slice(None) if index is None else index
     rec = lambda cs: (cs.sim.t, cs.colloids.R[sl], cs.colloids.omega[sl], cs.colloids.orient[sl])
     return advance_recorded(sc, dt, max(1, int(n_steps)), rec, chunk)
@@ -332,8 +321,6 @@ def initial_hydro_force(sc):
     """(nc, D) hydrodynamic (SPH) force on each colloid of a coupled scene at its start: one step of
     dt = 1e-6 s, so the flow has not moved (used for the buoyancy and uniform-pressure checks of
     ``rigid``'s pressure closure)."""
-    from jaxsph.validation_colloids import advance_recorded
-
     _, (F,) = advance_recorded(sc, 1e-6, 1, lambda cs: (cs.colloids.f_hydro,))
     return np.asarray(F[-1])
 
@@ -436,7 +423,7 @@ def single_roller(**overrides):
                      pair_speed_over_w_a=[r["speed_over_w_a"] for r in per],
                      pair_closest_approach_over_a_per_period=pair_closest_approach(
                          t, R[:, 0], R[:, 1], period=period, radius=1.0, box=sc.static.box))
-    from jaxsph import state as S
+    from jaxsph.sph import state as S
 
     fluid = np.asarray(cs.sim.particles.kind) == S.FLUID
     u_f = np.asarray(cs.sim.particles.v, np.float64)[fluid].mean(0)
@@ -469,8 +456,6 @@ def wall_rolling_reference(gap, drive="spin", friction=0.0):
 
 def _wall_rolling_run(sc, om, mu, drive, t_end, avg):
     """One fixed-gap run: (time-mean of the scored quantity, of the second one, drift) over the window."""
-    from jaxsph.validation_colloids import advance_recorded
-
     lim = colloid_time_step_limits(sc.state, sc.params, sc.static, sc.bodies, sc.ext, speed=om)
     dt = lim["dt"]
     n = int(math.ceil(float(t_end) / dt))

@@ -74,22 +74,13 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from jaxsph import rigid
+from jaxsph.colloids import rigid
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import colloid_cases
-from jaxsph.timestep import time_step_limits
-
-
-def _build(*args):
-    from jaxsph.validation import _build as build  # lazy: validation imports this module
-
-    return build(*args)
-
-
-def _result(*args, **kw):
-    from jaxsph.validation import _result as result
-
-    return result(*args, **kw)
+from jaxsph.sph.timestep import time_step_limits
+from jaxsph.validation.common import build as _build
+from jaxsph.validation.common import result as _result
+from jaxsph.validation.common import step_progress
 
 
 def _run(sc, t_end, record, chunk=2000):
@@ -104,8 +95,6 @@ def _run(sc, t_end, record, chunk=2000):
 def advance_recorded(sc, dt, n_steps, record, chunk=2000):
     """Advance a colloid scene n_steps (>= 1) in chunks; return the final state and the per-step
     records of ``record(cs)`` concatenated as float64 arrays."""
-    from jaxsph.validation import step_progress  # lazy: validation imports this module
-
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt, record=record)
     cs, nbrs = sc.state, sim.allocate(sc.state)
     recs, done = [], 0
@@ -383,7 +372,7 @@ def dipole_pair(moment_emu=2e-5, distance_um=120.0, field_oe=50.0, n_random=5, s
     1e-4 in float32)."""
     import jax.numpy as jnp
 
-    from jaxsph import magnetics as mag
+    from jaxsph.colloids import magnetics as mag
     from jaxsph import units
 
     for k, v in dict(moment_emu=moment_emu, distance_um=distance_um, field_oe=field_oe).items():

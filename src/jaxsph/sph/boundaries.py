@@ -25,9 +25,9 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxsph.fluid import PairGeometry, gather, tait_density
-from jaxsph.kernels import Kernel, w
-from jaxsph.state import Params, Static
+from jaxsph.sph.fluid import PairGeometry, gather, tait_density
+from jaxsph.sph.kernels import Kernel, w
+from jaxsph.sph.state import Params, Static
 
 
 class WallState(NamedTuple):

@@ -18,7 +18,7 @@ With rigid colloids (``colloid_time_step_limits``) four more limits join them:
                      film at the current gap plus the optional contact friction,
                      translational / squeeze / rotational (I / c))
 
-(see ``jaxsph.contact`` for the ranges and stiffnesses). In the scenes the SPH limits
+(see ``jaxsph.colloids.contact`` for the ranges and stiffnesses). In the scenes the SPH limits
 govern; a user dt above any limit is refused (one-line ConfigError naming the limit).
 """
 
@@ -85,7 +85,7 @@ def colloid_time_step_limits(state, params, static, bodies, ext, *, speed: float
     estimate); the current max |V| is used when larger. Limits that do not apply (no field,
     one colloid, no wall, zero speed) are inf.
     """
-    from jaxsph import contact
+    from jaxsph.colloids import contact
 
     lim = time_step_limits(state.sim, params, static)
     f = float(ext.freq)

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
 
-from jaxsph.state import Static
+from jaxsph.sph.state import Static
 
 REBUILDS = ("jaxsph", "jax-md")
 

@@ -72,7 +72,7 @@ def _scene(config_json: str):
 
 def _min_gap(R, box, radius):
     """Closest centre distance / (2 a), minimum image across the periodic x and y sides."""
-    from jaxsph.magnetics import pair_vectors
+    from jaxsph.colloids.magnetics import pair_vectors
 
     _, dist, _, mask = pair_vectors(R, period=[box[0], box[1], 0.0])
     return float(np.min(np.where(np.asarray(mask), np.asarray(dist), np.inf)) / (2 * radius))
@@ -82,8 +82,8 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     """Observables of a roller-ensemble output (module docstring); ``skip_periods``: the start-up
     left out of the means (the ``late`` entries average the second half of what is left).
     ``scene``: the built scene, if at hand (else rebuilt from the stored config)."""
-    from jaxsph import observables as obs
-    from jaxsph import rigid
+    from jaxsph.analysis import observables as obs
+    from jaxsph.colloids import rigid
 
     d = read_tracks(path)
     sc = scene if scene is not None else _scene(d["attrs"]["config_json"])

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph.piv import PIVField, RadialProfile, time_average
+from jaxsph.analysis.piv import PIVField, RadialProfile, time_average
 
 __all__ = ["grid_average", "bin_average", "time_average_grid", "particle_profile",
            "azimuthal_velocity", "vorticity", "find_vortex_centre", "field_profile"]
