@@ -9,7 +9,7 @@ lid 5 a, zeta 1.24, w tau = 9; 11,340 particles), from rest.
 1. It runs in 200-step chunks until the list first reallocates (at most ``--max-steps``) and
    notes the width before and after.
 2. From the state reached, it allocates the list twice, with the extra capacity that the rule
-   used until session 19 gives at that overflow (1/2 of the width) and with the current rule's
+   used before it gives at that overflow (1/2 of the width) and with the current rule's
    (``neighbors.GROWTH`` of the width), and times ``--steps`` steps with each, alternating,
    ``--rounds`` times in this one process (a compilation chunk for each first, reported apart).
    Both continue the same state, so the two must agree to round-off (the width changes only the
@@ -62,7 +62,7 @@ def main():
         print(trace[-1], file=sys.stderr, flush=True)
     if sim.extra_capacity == 0:
         sys.exit(f"no overflow within --max-steps {a.max_steps}; nothing to compare")
-    extras = {"half_width (until session 19)": max(8, width0 // 2), f"current ({neighbors.GROWTH:g} of the width)":
+    extras = {"half_width (former rule)": max(8, width0 // 2), f"current ({neighbors.GROWTH:g} of the width)":
               neighbors.grown_extra_capacity(width0, 0)}
 
     variants = {}

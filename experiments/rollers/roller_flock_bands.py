@@ -14,7 +14,7 @@ range it reports phi_R (mean |phi_R| over the second half), the locked fraction
 0.05, with their shares), the mean in-plane speed and the persistence (mean cosine between
 successive periods' velocities: +1 rolling on, -1 swinging forth and back, ~0 chaotic).
 
-    python benchmarks/roller_flock_bands.py --out benchmarks/results_roller_flock_bands_cpu.json
+    python experiments/rollers/roller_flock_bands.py --out experiments/rollers/results_roller_flock_bands_cpu.json
 
 About 8-11 min on one core for the five default ranges x 220 rollers x 400 periods (each range is
 its own compilation, reported apart as compile_s; wall_s is the run alone).
@@ -30,7 +30,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -42,7 +42,7 @@ from jaxsph import sweep  # noqa: E402
 import _report  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_CONFIG = os.path.join(HERE, "..", "calibrate", "sweep_rollers_heading.toml")
+DEFAULT_CONFIG = os.path.join(HERE, "..", "..", "calibrate", "sweep_rollers_heading.toml")
 
 
 def _range_label(r):
@@ -108,7 +108,7 @@ def main(argv=None):
     for cut in ranges:
         rows.append(one_range(cfg, cut, a.periods))
         print(rows[-1], file=sys.stderr, flush=True)
-    _report.emit(dict(benchmark="roller_flock_bands", config=os.path.relpath(a.config, os.path.join(HERE, "..")),
+    _report.emit(dict(benchmark="roller_flock_bands", config=os.path.relpath(a.config, os.path.join(HERE, "..", "..")),
                       phase=a.phase, f=f, H0=h0, n=a.n, periods=a.periods, seed=a.seed, window="second half",
                       sampled="t = k/f (zero crossing)", rows=rows, wall_s=time.perf_counter() - t0,
                       **_report.machine()), a.out)

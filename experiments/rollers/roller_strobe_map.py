@@ -21,7 +21,7 @@ crossing (t = k/f), as fig11 does. Per frequency it reports:
   rolling, -1 swinging forth and back (period 2), ~0 chaotic;
 * ``histogram``        the pooled cos(theta) of all starts, 10 bins on [-1, 1] (fractions).
 
-    python benchmarks/roller_strobe_map.py --f 10 20 25 30 35 40 50 60 --out benchmarks/results_roller_strobe_map_cpu.json
+    python experiments/rollers/roller_strobe_map.py --f 10 20 25 30 35 40 50 60 --out experiments/rollers/results_roller_strobe_map_cpu.json
 
 About 10 s on one core for 8 frequencies x 64 starts x 300 periods (compilation ~2.5 s, reported apart
 as compile_s; each row's wall_s excludes it).
@@ -37,7 +37,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -50,7 +50,7 @@ from jaxsph import sweep, units  # noqa: E402
 import _report  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_CONFIG = os.path.join(HERE, "..", "calibrate", "sweep_rollers_heading.toml")
+DEFAULT_CONFIG = os.path.join(HERE, "..", "..", "calibrate", "sweep_rollers_heading.toml")
 
 
 def lone_roller_starts(n_starts, seed, dtype):
@@ -122,7 +122,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows, compile_s = strobe_map(a.config, a.f, a.H0, a.starts, a.periods, a.seed)
-    _report.emit(dict(benchmark="roller_strobe_map", config=os.path.relpath(a.config, os.path.join(HERE, "..")),
+    _report.emit(dict(benchmark="roller_strobe_map", config=os.path.relpath(a.config, os.path.join(HERE, "..", "..")),
                       starts=a.starts, periods=a.periods, window="second half", sampled="t = k/f (zero crossing)",
                       rows=rows, compile_s=compile_s, wall_s=time.perf_counter() - t0, **_report.machine()), a.out)
 

@@ -1,6 +1,6 @@
 """What the missing gap fluid does to a sphere on the wall, with and without the pressure closure.
 
-    python benchmarks/roller_pressure_closure.py [--n-radius 2 3 4] [--out FILE.json]
+    python experiments/rollers/roller_pressure_closure.py [--n-radius 2 3 4] [--out FILE.json]
 
 No SPH fluid particle fits in the rest gap under a roller (0.096 a < dx), so the symmetric pair
 sum's response to a uniform pressure does not cancel over the sphere (``rigid`` docstring,
@@ -25,7 +25,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import _report  # noqa: E402
 

@@ -20,10 +20,10 @@ Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
 * ``lone`` -- a lone spinner from 8 starts (4 at rest, 4 at omega = 2 pi f): fraction of starts
   spinning at > 0.5 x 2 pi f over the second half, per frequency.
 
-    python benchmarks/spinner_dt_convergence.py restitution --spp 40 160 320 5120
-    python benchmarks/spinner_dt_convergence.py ensemble --f 50 --spp 160 320 --seeds 0 1
-    python benchmarks/spinner_dt_convergence.py lone --radius 50 --f 50 100 150 200
-    python benchmarks/spinner_dt_convergence.py ensemble --f 150 --spp 320 --no-lubrication
+    python experiments/spinners/spinner_dt_convergence.py restitution --spp 40 160 320 5120
+    python experiments/spinners/spinner_dt_convergence.py ensemble --f 50 --spp 160 320 --seeds 0 1
+    python experiments/spinners/spinner_dt_convergence.py lone --radius 50 --f 50 100 150 200
+    python experiments/spinners/spinner_dt_convergence.py ensemble --f 150 --spp 320 --no-lubrication
 
 Each ensemble point (48 spinners, 100 periods, 320 steps per period) takes 10-20 s on 2
 shared cores.

@@ -7,9 +7,9 @@ Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland ke
 
 then summarise it (a partial ``ensemble_w.h5.partial`` of a run still going works too):
 
-    python benchmarks/roller_ensemble_run.py ensemble_w.h5 [--skip 1] [--out JSON] [--png PNG]
+    python experiments/rollers/roller_ensemble_run.py ensemble_w.h5 [--skip 1] [--out JSON] [--png PNG]
 
-Prints one JSON object (``benchmarks/_report.py``): the run (particles, dt, steps, periods done,
+Prints one JSON object (``experiments/_report.py``): the run (particles, dt, steps, periods done,
 wall time = finished - created), and ``jaxsph.analysis.ensemble.analyse_run``'s means after the first
 ``--skip`` field periods and over the second half of the rest (phi_R, centre speed / (omega a),
 spin / omega, slipping factor, heights and lift, closest approach, stroboscopic cos(theta)),
@@ -22,7 +22,8 @@ import argparse
 import os
 import sys
 
-from _report import emit, machine  # benchmarks/_report.py (scripts run from benchmarks/)
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
+from _report import emit, machine  # noqa: E402
 
 
 def plot(s: dict, path: str) -> None:

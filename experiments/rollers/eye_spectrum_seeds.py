@@ -9,9 +9,9 @@ freedom), so this script repeats the run for several seeds with exactly fig10's 
 local maxima, the eye's rms excursion and the cloud's rotation rate; then the spectrum averaged
 over the seeds (each seed's power divided by its total, so every seed weighs the same) and its peak.
 
-    python benchmarks/eye_spectrum_seeds.py --seeds 0 1 2 --out A.json     # one core
-    python benchmarks/eye_spectrum_seeds.py --seeds 3 4 5 --out B.json     # the other core
-    python benchmarks/eye_spectrum_seeds.py --merge A.json B.json --out benchmarks/results_eye_spectrum_seeds_cpu.json
+    python experiments/rollers/eye_spectrum_seeds.py --seeds 0 1 2 --out A.json     # one core
+    python experiments/rollers/eye_spectrum_seeds.py --seeds 3 4 5 --out B.json     # the other core
+    python experiments/rollers/eye_spectrum_seeds.py --merge A.json B.json --out experiments/rollers/results_eye_spectrum_seeds_cpu.json
 
 About 4-6 min per seed on one core (the heading setting at paper scale, 2000 periods).
 """
@@ -25,14 +25,14 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import numpy as np  # noqa: E402
 
 import _report  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-DEFAULT_CONFIG = os.path.join(HERE, "..", "calibrate", "sweep_rollers_heading.toml")
+DEFAULT_CONFIG = os.path.join(HERE, "..", "..", "calibrate", "sweep_rollers_heading.toml")
 F_KEEP = 3.0  # Hz: bins kept in the JSON (the eye's power above this is < 1e-3 of the total)
 
 
@@ -111,7 +111,7 @@ def main(argv=None):
         for seed in a.seeds:
             rows.append(one_seed(a.config, a.scale, seed))
             print({k: v for k, v in rows[-1].items() if k not in ("freqs", "power_share")}, file=sys.stderr, flush=True)
-        config, scale = os.path.relpath(a.config, os.path.join(HERE, "..")), a.scale
+        config, scale = os.path.relpath(a.config, os.path.join(HERE, "..", "..")), a.scale
         wall = time.perf_counter() - t0
     _report.emit(dict(benchmark="eye_spectrum_seeds", config=config, scale=scale, phase="vortex",
                       window="second half", paper_f_peak_hz=0.22, summary=summary(rows), rows=rows,

@@ -1,7 +1,7 @@
 """Spinner imbalance I = (N+ - N-)/(N+ + N-) of the reduced 2D spinners (issue 5, fig3).
 
 Runs ``reduced.spinners_scene`` (default 25 Oe, 50 Hz, 320 steps per period, squeeze film on)
-for each seed and prints one JSON object (``benchmarks/_report.py``). Per seed:
+for each seed and prints one JSON object (``experiments/_report.py``). Per seed:
 
 * ``I`` per period from the period-mean spins (threshold 1 % of 2 pi f, as fig3), its time
   mean over the periods after ``--discard`` (and over the second half, fig3's window), its
@@ -28,9 +28,9 @@ Across seeds: mean and std of the per-seed <I>, max |<I>|.
 bond and moment angles), and what they do after ``--periods`` periods (do they keep, lose or
 swap their relative sense?).
 
-    python benchmarks/spinner_imbalance.py --n 48 --seeds 0 1 2 3 4 5 6 7 --periods 200
-    python benchmarks/spinner_imbalance.py --n 200 --seeds 0 1 2 3 --periods 200 --out imb200.json
-    python benchmarks/spinner_imbalance.py pair --periods 60 --starts 16
+    python experiments/spinners/spinner_imbalance.py --n 48 --seeds 0 1 2 3 4 5 6 7 --periods 200
+    python experiments/spinners/spinner_imbalance.py --n 200 --seeds 0 1 2 3 --periods 200 --out imb200.json
+    python experiments/spinners/spinner_imbalance.py pair --periods 60 --starts 16
 
 Measured (50 Hz, 25 Oe, 320 steps per period, squeeze film, periods 10-end; 2 shared cores):
 48 spinners, 200 periods, seeds 0-7: <I> = +0.45 -0.12 +0.52 +0.19 +0.26 -0.15 -0.09 -0.16
@@ -61,7 +61,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 from _report import emit, machine  # noqa: E402
 
 from jaxsph.analysis import observables as obs  # noqa: E402

@@ -1,7 +1,7 @@
 """The fluid's mean pressure and the rollers' vertical force in a small full-model roller ensemble,
 per field period, with and without ``pressure_closure`` and ``conserve_volume``.
 
-    python benchmarks/roller_ensemble_pressure_drift.py [--closure 0 1] [--conserve-volume 0 1]
+    python experiments/rollers/roller_ensemble_pressure_drift.py [--closure 0 1] [--conserve-volume 0 1]
         [--background-pressure 0.0065] [--periods 3] [--n-colloids 36] [--n-lateral 24] [--out FILE.json]
 
 ``scenes.roller_cases.roller_ensemble`` at its defaults (a = 1.5 dx, w tau = 2, Lambda = 2, lid
@@ -31,7 +31,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import numpy as np  # noqa: E402
 

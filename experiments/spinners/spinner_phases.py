@@ -20,9 +20,9 @@ writes) one JSON object; per run:
 
 The scan of issue 5 and the setting it found (numbers in ``reduced.spinners_scene``):
 
-    python benchmarks/spinner_phases.py --c 1.5 2 2.5 --start random aligned --seeds 0 1
-    python benchmarks/spinner_phases.py --c 0.5 --moment 0.4e-6 --start aligned random --seeds 0 1 2 3
-    python benchmarks/spinner_phases.py --c 0.5 --moment 0.4e-6 --start aligned --spp 640 --lone-f
+    python experiments/spinners/spinner_phases.py --c 1.5 2 2.5 --start random aligned --seeds 0 1
+    python experiments/spinners/spinner_phases.py --c 0.5 --moment 0.4e-6 --start aligned random --seeds 0 1 2 3
+    python experiments/spinners/spinner_phases.py --c 0.5 --moment 0.4e-6 --start aligned --spp 640 --lone-f
 
 Each ensemble run takes 6-12 s on 2 shared cores (20 s at 640 steps per period); the lone
 check ~2 s per frequency.
@@ -38,7 +38,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

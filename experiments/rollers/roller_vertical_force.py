@@ -1,6 +1,6 @@
 """Vertical force budget of the full-model lone roller, per field period (a physics measurement).
 
-    python benchmarks/roller_vertical_force.py [--omega-tau 6] [--lam 2] [--friction 0.94]
+    python experiments/rollers/roller_vertical_force.py [--omega-tau 6] [--lam 2] [--friction 0.94]
         [--friction-load-max 1] [--n-radius 2] [--periods 4] [--box-x 6] [--box-z 3] [--heading 30]
         [--pressure-closure] [--conserve-volume] [--background-pressure 0.0065] [--out FILE.json]
 
@@ -26,7 +26,7 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # experiments/_report.py
 
 import numpy as np  # noqa: E402
 
