@@ -9,16 +9,16 @@ import pytest
 
 from jaxsph.colloids import magnetics as mag
 from jaxsph import units
+from jaxsph.cli import main
+from jaxsph.validation.colloids import dipole_pair, dipole_reference
 
 MU0 = 4e-7 * math.pi
 M_TABLE2 = 2e-8  # 2e-5 emu in A m^2
 
 
 def ref_force_field(pos, m):
-    """Independent double loop (numpy float64) of the SI formulas in DESIGN.md Sec. 3 (the
+    """Independent double loop (numpy float64) of the SI point-dipole force and field (the
     reference of ``jaxsph validate dipole_pair``; it does not use ``magnetics``)."""
-    from jaxsph.validation.colloids import dipole_reference
-
     return dipole_reference(pos, m)
 
 
@@ -180,9 +180,8 @@ def test_gradients_finite_with_coincident_self_pair_and_jit_vmap():
 
 
 def test_dipole_pair_validation_case(x64):
-    """`jaxsph validate dipole_pair`: lab units in, DESIGN's 5.79e-7 N and 2x, random pairs."""
-    from jaxsph.validation.colloids import dipole_pair
-
+    """`jaxsph validate dipole_pair`: two 2e-5 emu moments side by side at 120 um repel with
+    5.79e-7 N and attract with twice that head to tail; random pairs match the closed form."""
     res = dipole_pair()
     assert res["passed"] and res["error"] < 1e-6
     assert res["side_by_side_force"] == pytest.approx(5.79e-7, rel=1e-3)
@@ -190,8 +189,6 @@ def test_dipole_pair_validation_case(x64):
 
 
 def test_dipole_pair_unknown_option_is_one_line_error(capsys):
-    from jaxsph.cli import main
-
     assert main(["validate", "dipole_pair", "--set", "radius=3"]) == 2
     err = capsys.readouterr().err.strip()
     assert "radius" in err and "allowed" in err and "\n" not in err
@@ -200,21 +197,17 @@ def test_dipole_pair_unknown_option_is_one_line_error(capsys):
 def test_pair_terms_use_the_minimum_image_in_a_periodic_box():
     """Two moments on either side of a periodic boundary (x = 0.3 and L - 0.3 d, L = 10 d)
     interact as the same pair 0.6 d apart in the open; along an open axis nothing wraps."""
-    import jax.numpy as jnp
-
-    from jaxsph.colloids import magnetics as M
-
     d = 1.2e-4
     m = jnp.asarray([[0.0, 0.0, 2e-8], [0.0, 0.0, 2e-8]])
     L = 10 * d
     wrapped = jnp.asarray([[0.3 * d, 0.0, 0.0], [L - 0.3 * d, 0.0, 0.0]])
     open_pair = jnp.asarray([[0.3 * d, 0.0, 0.0], [-0.3 * d, 0.0, 0.0]])
     period = jnp.asarray([L, L, 0.0])
-    for f in (lambda p, **k: M.dipole_forces(p, m, **k), lambda p, **k: M.steric_forces(p, 2e-8, d / 2, **k),
-              lambda p, **k: M.dipole_torques(p, jnp.asarray([[1e-8, 0.0, 2e-8], [0.0, 0.0, 2e-8]]),
+    for f in (lambda p, **k: mag.dipole_forces(p, m, **k), lambda p, **k: mag.steric_forces(p, 2e-8, d / 2, **k),
+              lambda p, **k: mag.dipole_torques(p, jnp.asarray([[1e-8, 0.0, 2e-8], [0.0, 0.0, 2e-8]]),
                                               jnp.zeros(3), **k)):
         np.testing.assert_allclose(f(wrapped, period=period), f(open_pair), rtol=2e-4)  # float32 wrap rounding
         assert float(jnp.max(jnp.abs(f(wrapped)))) < 1e-3 * float(jnp.max(jnp.abs(f(open_pair))))  # no wrap: far apart
     # z is open: a pair 9.4 d apart along z stays 9.4 d apart
     tall = jnp.asarray([[0.0, 0.0, 0.3 * d], [0.0, 0.0, 9.7 * d]])
-    np.testing.assert_allclose(M.dipole_forces(tall, m, period=period), M.dipole_forces(tall, m), rtol=1e-6)
+    np.testing.assert_allclose(mag.dipole_forces(tall, m, period=period), mag.dipole_forces(tall, m), rtol=1e-6)

@@ -113,7 +113,7 @@ def test_unknown_rebuild_is_refused():
 
 
 def test_overflow_growth_is_an_eighth_of_the_width_with_a_floor():
-    # the 3 dx roller pair's list: 222 slots; the rule used until session 19 gave +111 (359 wide)
+    # the 3 dx roller pair's list: 222 slots, grown by an eighth (a half-width step would add 111)
     assert neighbors.grown_extra_capacity(222, 0) == 27
     assert neighbors.grown_extra_capacity(222, 27) == 54  # extra capacity accumulates
     assert neighbors.grown_extra_capacity(20, 0) == neighbors.GROWTH_MIN

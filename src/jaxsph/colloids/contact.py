@@ -1,15 +1,15 @@
 """Colloid-wall contact for rollers on the bottom wall of the full (SPH) model.
 
-Why a contact model at all (DESIGN.md Sec. 3)
----------------------------------------------
+Why a contact model
+-------------------
 Under a roller the gap to the wall is far thinner than the particle spacing dx, so the
 lubrication film that would keep a real sphere off the wall is not resolved: no fluid
 particle sits in it and the member particles of the colloid and the Adami wall particles
 do not interact with each other (solids only talk to fluid). Without a contact force a
 heavy colloid would sink through the wall particles.
 
-The choice made here (two parts)
---------------------------------
+The model (three parts)
+-----------------------
 1. **Normal repulsion from the wall plane.** With s the height of the colloid centre above
    the wall plane z = z_w (where the fluid lattice starts; the wall normal n is the last
    axis, z in 3D) and a the radius,
@@ -22,11 +22,10 @@ The choice made here (two parts)
    (f_c = 10 W: s_eq = 1.096 a, a gap delta = s - a of ~0.1 a, thinner than dx). Smooth
    and never exactly zero, so gradients see no kink.
 2. **Hydrodynamics of the unresolved gap** (``Wall.lubrication`` = 1; the model is chosen
-   by name, ``LUBRICATION_MODELS``: 'off', 'film', 'stokes'). At the roller's rest gap
-   (delta ~ 0.1 a, below dx/2 at a = 3 dx) no fluid particle fits under the sphere, so the SPH
-   misses the lubrication flow in the gap, which is what turns spin into translation near a
-   wall. Both models add a resistance matrix (force F and torque T on the sphere; U_t the
-   tangential velocity, w = a Omega x n, V_n the normal velocity)
+   by name, ``LUBRICATION_MODELS``: 'off', 'film', 'stokes'). The SPH resolves the flow
+   around the sphere but not the lubrication flow in the gap, which is what turns spin into
+   translation near a wall. Both models add a resistance matrix (force F and torque T on the
+   sphere; U_t the tangential velocity, w = a Omega x n, V_n the normal velocity)
 
        F_t = -6 pi mu a [ d_tt U_t - d_tr w ],      F_n = -6 pi mu a d_zz V_n,
        T   =  6 pi mu a^2 d_tr (n x U_t) - 8 pi mu a^3 d_rr Omega_t
@@ -36,56 +35,20 @@ The choice made here (two parts)
    * 'film' (default of the roller scenes, h_res = ``FILM_H_RES`` a = a): leading-log
      lubrication (Goldman, Cox & Brenner 1967; O'Neill & Stewartson 1967) of the film between
      delta and h_res, L = max(ln(h_res / delta), 0): d_tt = 8/15 L, d_tr = 2/15 L, d_rr = 2/5 L,
-     d_zz = a (1/delta - 1/h_res). The first version used h_res = dx.
-   * 'stokes' (an alternative, not the default): the exact Stokes resistance of a sphere
-     parallel / normal to a plane wall f(delta) = (f_tt, f_tr, f_rr, f_zz) (tabulated bispherical
-     solutions of O'Neill 1964, Dean & O'Neill 1963, Brenner 1961, as in Goldman, Cox & Brenner
-     1967: ``_STOKES_TABLE``, log-interpolated, leading-log below 0.001 a) minus its value at
-     h_res (``STOKES_H_RES`` = 0.7 a): d = f(min(delta, h_res)) - f(h_res).
+     d_zz = a (1/delta - 1/h_res).
+   * 'stokes' (an alternative): the exact Stokes resistance of a sphere parallel / normal to a
+     plane wall f(delta) = (f_tt, f_tr, f_rr, f_zz) (tabulated bispherical solutions of
+     O'Neill 1964, Dean & O'Neill 1963, Brenner 1961, as in Goldman, Cox & Brenner 1967:
+     ``_STOKES_TABLE``, log-interpolated, leading-log below 0.001 a) minus its value at h_res
+     (``STOKES_H_RES`` = 0.7 a): d = f(min(delta, h_res)) - f(h_res).
 
-   **Why h_res = a (the physical argument).** In the matched expansion of O'Neill & Stewartson
-   the inner (lubrication) region, where the film is thin, contributes the ln(a/delta) terms
-   (8/15, 2/15, 2/5) ln(a/delta) -- its outer edge is at r ~ a, where the film is O(a) thick --
-   and the outer region, where the sphere is effectively touching the wall, contributes the
-   O(1) constants (0.954, -0.257, 0.371). The SPH has no particle in the gap but resolves the
-   outer flow; measured (``validation_rollers.wall_rolling``: a = 3 dx, mirror pair of
-   spheres held at delta = 0.1 a, spun at Omega, free along the wall, Re = 0.5, no gap model)
-   it gives a coupling force per spin of -0.129 x 6 pi mu a^2 Omega -- the sphere rolls
-   *backwards*, U / (Omega a) = -0.057, the sign of the outer constant -0.257 -- and a torque
-   0.88 x 8 pi mu a^3 Omega. So the gap model must supply the whole inner region: the film from
-   delta to a. Measured U / (Omega a) at delta = 0.1 a (exact Stokes 0.0523):
-
-   | gap model | U / (Omega a) | torque / (8 pi mu a^3 Omega) (exact 1.450) |
-   |---|---|---|
-   | none (SPH alone) | -0.057 | 0.876 |
-   | film, h_res = dx (first version) | 0.013 (-75 %) | 1.367 |
-   | stokes, h_res = 0.7 a | -0.006 | 1.268 |
-   | **film, h_res = a (default)** | **0.0534 (+2 %)** | 1.800 (+24 %) |
-   | same, centre on a lattice point (shift 0.5 dx) | 0.0503 (-3.7 %) | 1.847 |
-   | same, twice as long (t = 8 a^2/nu; last 30 %) | 0.0498 (-4.7 %) | 1.784 |
-   | same at a = 4 dx (25,344 particles, 254 s) | 0.0527 (+0.9 %) | 1.869 |
-   | same at delta = 0.05 a (exact 0.0708, torque 1.658) | 0.0589 (**-17 %**) | 2.114 |
-
-   The rolling ratio is right at the rest gap (not at half of it), the resistances themselves
-   are too large (torque +24 %): the SPH's outer flow is not the Stokes outer solution at
-   a = 3 dx (its drag and torque carry the
-   member-sphere errors of ``validation_colloids``), and this model does not correct that.
-   The 'stokes' model assumed the SPH reproduces the Stokes resistance of a sphere 0.7 a off
-   the wall; in a box with one sphere per periodic cell it seemed to (0.048, -8 %), but that
-   box drags the fluid along with the spinning row (mean fluid speed 0.068 Omega a, larger than
-   the slip measured), and without that artefact it gives -0.006. Above delta ~ dx/2 a layer of
-   fluid particles sits in the gap and the SPH's own coupling jumps up (single sphere per cell:
-   -0.010 / 0.003 / 0.033 / 0.041 at delta = 0.05 / 0.1 / 0.15 / 0.3 a), so the model is meant
-   for gaps below dx/2.
-
-   **Slip from smooth-sphere hydrodynamics is small.** The exact force-free rolling speed
-   f_tr / f_tt is 0.024 / 0.034 / 0.052 / 0.071 / 0.108 / 0.143 at delta / a = 0.3 / 0.2 /
-   0.1 / 0.05 / 0.01 / 0.001 and tends to 1/4 only as ln(a/delta) -> infinity (0.237 at
-   delta = 1e-30 a). The paper's slipping factor 0.25-0.3 cannot come from the lubrication of a
-   smooth sphere at any physical gap; it needs something this model does not have (contact
-   friction with the substrate, roughness, or a different definition of the velocity).
-   Without the optional contact friction (3.) the slip that comes out is a prediction of the
-   resolved SPH fluid plus the gap model, not an input.
+   Why h_res = a: in the matched expansion of O'Neill & Stewartson the inner (lubrication)
+   region, whose outer edge is at r ~ a, gives the ln(a/delta) terms and the outer region the
+   O(1) constants. The SPH with no particle in the gap supplies only the outer flow, so the
+   film model must supply the whole inner region, delta to a. The model is meant for gaps below
+   dx/2 (above that a particle layer fits in the gap and the SPH couples by itself). Note that
+   the smooth-sphere rolling speed f_tr / f_tt is only 0.052 at delta = 0.1 a and tends to 1/4
+   only as ln(a/delta) -> infinity: the paper's slip 0.25-0.3 needs contact friction (3.).
 3. **Optional contact friction with the substrate** (``Wall.friction`` = zeta, default off).
    Real spheres touch the glass through surface asperities. The contact point of the sphere,
    at -a n from the centre, slides over the wall at v_c = U_t - a Omega x n (zero for rolling
@@ -95,52 +58,21 @@ The choice made here (two parts)
 
    with s_f (``Wall.friction_height``) the height at which the load factor is 1: the scenes put
    it at the contact rest height, so (s_f / s)^(p + 1) = F_n(s) / F_n(s_f) is the normal
-   contact force over the weight it carries at rest, and the friction fades as the sphere lifts
-   (the paper ties its slip to lifting). It dissipates, F_f . U + T_f . Omega = -|F_f|^2 /
-   (zeta 6 pi mu a (s_f/s)^(p+1)) <= 0, and it does not resist spin about the wall normal. A
-   quasi-steady force-free sphere spun at Omega then rolls at
+   contact force over the weight it carries at rest, and the friction fades as the sphere lifts.
+   ``Wall.friction_load_max`` (e.g. 1) caps the load factor, so that the friction does not grow
+   when the sphere is pressed below its rest height. It dissipates, F_f . U + T_f . Omega =
+   -|F_f|^2 / (zeta 6 pi mu a (s_f/s)^(p+1)) <= 0, and it does not resist spin about the wall
+   normal. A quasi-steady force-free sphere spun at Omega then rolls at
 
        U / (Omega a) = (f_tr + zeta) / (f_tt + zeta)
 
-   (per 6 pi mu a, with the gap resistances f of the film / Stokes model), so zeta sets the slip:
-   at the rest gap delta = 0.0965 a (exact f_tt = 2.281, f_tr = 0.1216) zeta = 0.70 gives 0.275,
-   the middle of the paper's 0.25-0.3, and zeta -> infinity gives rolling without slip. zeta is
-   a stated input (a calibration), not a prediction; ``friction_for_slip`` inverts the relation
-   with the exact resistances, which is only a first guess for the SPH: measured
-   (``validation_rollers.wall_rolling``, delta = 0.1 a, a = 3 dx) zeta = 0.70 gives U / (Omega a)
-   = 0.212 against 0.276 (-23 %), because the SPH's own resistances in that periodic box are
-   ~30 % above the exact ones (translation f_tt = 2.93 against 2.26); the ratio f_tr / f_tt,
-   which is all that matters without friction, is right to 2 %. Where the load factor has no
-   load to follow (``wall_rolling``, height held, no contact push) the friction acts at factor 1.
-   On the full-model lone roller (``validation_rollers`` docstring; pair cell, a = 3 dx) zeta =
-   0.94 gives V / (w a) = 0.309 / 0.341 / 0.376 at w tau = 4 / 5 / 6, and the fast roller sinks
-   by 2-5 % of a, which raises the load factor; the sinking is mostly an artefact of that coarse
-   sphere and of the lid at 3 a: at 4 dx, or at 3 dx with the lid at 5 a, the slip is 0.255-0.287
-   over w tau = 4-6, and at 4 dx with the lid at 5 a it is 0.195-0.220 and flat over w tau = 3-9
-   (``validation_rollers`` docstring): zeta = 0.94, fixed for the 3 dx cell, is low for 4 dx;
-   refitted there, zeta = 1.24 gives 0.220-0.288 over w tau = 3-9.
-   Those are means over periods 2-5. Run for 10 periods (3 dx, zeta 0.94, lid 5 a, heading 0 so
-   that the pair's lanes stay 5 a apart) the fast roller keeps sinking, because the SPH's vertical
-   force on it turns downward and grows: per buoyant weight W, -0.26 W in period 2 and -1.40 W in
-   period 10 at w tau = 6 (height 1.058 a, load factor 2.5), and the slip climbs to 0.45 at
-   w tau = 6 and 0.60 at 9 by period 9 without settling. (The paper reports lift at high
-   frequency, not sinking; the model's flow is at Re = w a^2 / nu = 1.7 w tau = 10-15; whether
-   this force is the fluid's inertia or the SPH next to the unresolved gap was not found.)
-   ``Wall.friction_load_max`` = 1 caps the load factor at the rest load: the friction still fades
-   when the sphere lifts, but does not follow a load above its weight. Capped, the same runs settle: V / (w a) = 0.297 / 0.278 in period 9 (the
-   last whole one) at w tau = 6 / 9, 1.4 % / 0.4 % on period 8, although the roller still sinks
-   (1.067 / 1.036 a). Over the 3x span the capped slip (mean of periods 6-9) is 0.309 / 0.304 /
-   0.293 / 0.274 at w tau = 3 (Lambda 4) / 4 / 6 / 9, within 13 % of flat
-   (``validation_rollers`` docstring). ``reproduce.FULL_ROLLER_SETTING`` uses the cap.
-   The downward force was found (session 21) to be the SPH's, not the fluid's: no fluid particle
-   fits in the rest gap, so the pressure's share over the gap is missing and the fluid's pressure
-   level (hydrostatic, plus a drift of the continuity density over the run) pushes the sphere
-   into the wall. ``rigid``'s pressure closure (scene option ``pressure_closure``, in
-   ``FULL_ROLLER_SETTING`` now) removes that push: the roller then lifts (1.11-1.14 a at w tau = 9)
-   and the slip over periods 6-9 is 0.289 / 0.297 / 0.290 / 0.220 at w tau = 3 / 4 / 6 / 9, the
-   cap hardly binding. With the fluid volume held and a stated background pressure (the setting
-   since session 23) it is 0.307 / 0.299 / 0.280 / 0.214 (``validation_rollers`` docstring).
+   (per 6 pi mu a, with the gap resistances f), so zeta sets the slip: at the rest gap
+   delta = 0.0965 a (exact f_tt = 2.281, f_tr = 0.1216) zeta = 0.70 gives 0.275, and
+   zeta -> infinity gives rolling without slip. zeta is a stated input (a calibration), not a
+   prediction; ``friction_for_slip`` inverts the relation with the exact resistances, which is
+   only a first guess for the SPH, whose own resistances are higher than the exact ones.
 Not modelled: Coulomb (load-bounded) friction, magnetic images, inertia in the gap.
+Measured rolling ratios and slips: docs/notes/2026-12-24-roller-validation-runs.md.
 
 No tunnelling (used by ``timestep.colloid_time_step_limits``)
 -------------------------------------------------------------
@@ -169,6 +101,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsph.errors import ConfigError
 from jaxsph.units import MU0
 
 POWER = 24  # exponent of the contact potential (same as the colloid-colloid steric)
@@ -217,8 +150,6 @@ def make_wall(z, f_contact, h_res=0.0, lubrication=False, dtype=None, radius=Non
     (module docstring, 3.); friction_load_max: None (the load factor follows the contact load) or a
     number >= 1, the largest load factor (1: the friction never exceeds its value at the rest load).
     z_top: the lid plane [m] (``Wall``), above z; None = no lid contact."""
-    from jaxsph.errors import ConfigError
-
     def _number(x):
         try:
             return None if isinstance(x, bool) else float(x)
@@ -403,9 +334,7 @@ def friction_for_slip(slip, gap):
     """The zeta at which a quasi-steady force-free sphere at delta / a = gap, spun at Omega, rolls
     at U / (Omega a) = slip with the exact Stokes gap resistances: (f_tr + zeta) / (f_tt + zeta)
     = slip (module docstring, 3.). slip must lie between f_tr / f_tt and 1. A first guess for the
-    SPH model, whose own resistances are higher (module docstring, 3.: 0.70 gives 0.212, not 0.276)."""
-    from jaxsph.errors import ConfigError
-
+    SPH model, whose own resistances are higher, so the SPH slip at this zeta comes out lower."""
     tt, tr, _, _ = stokes_wall_resistance(gap)
     if not (tr / tt < slip < 1.0):
         raise ConfigError(f"slip = {slip!r}: must lie between the smooth-sphere value {tr / tt:.4g} at gap "

@@ -22,8 +22,8 @@ With r = r_j - r_i, rhat = r/|r|:
 A moment in a static field feels a torque that turns it towards the field (energy -m.B
 decreases), which the tests check.
 
-Steric repulsion (paper Sec. II B 2, made SI and put at contact, DESIGN.md Sec. 3)
-------------------------------------------------------------------------------------
+Steric repulsion (paper Sec. II B 2, in SI units, scaled at contact)
+--------------------------------------------------------------------
     U_H(r) = mu0 m^2 / (16 pi d^3) (d / r)^24,    d = 2 * radius (contact distance).
 
 The paper writes m^2/(16 pi a^3) (a/r)^24 in Gaussian units with an ambiguous a; in SI the

@@ -124,10 +124,9 @@ def allocate(neighbor_fn: NeighborFn, r, extra_capacity=0):
 # After an overflow the simulators reallocate with this much more room per particle, as a fraction
 # of the width of the list that overflowed (at least GROWTH_MIN slots), and redo the chunk.
 # The first list is already 1.25 x the fullest row at allocation; an overflow means a row has just
-# crossed that, so a small step is enough. A step of 1/2 the width, used until session 19, widened the
-# fig8b roller pair's list from 222 to 357 slots at its first overflow (near step 1,000); this rule
-# gives 273, and from that state the 273-slot list steps 1.47-1.67x faster (median 1.50x, same
-# positions to 3e-6; benchmarks/bench_list_growth.py, results_list_growth_cpu.json).
+# crossed that, so a small step is enough; a narrower list steps faster (the roller pair's list grows
+# from 222 to 273 slots rather than to 357 with a half-width step; benchmarks/bench_list_growth.py
+# compares the step cost).
 GROWTH = 0.125
 GROWTH_MIN = 8
 MAX_REALLOCATIONS = 10  # per chunk; 1.125^10 = 3.2x the width before the run is called unstable

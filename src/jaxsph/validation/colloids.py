@@ -18,51 +18,13 @@
 
 Conventions of the array references (``hasimoto_drag``): F = G tau (mean pressure gradient times
 the whole cell) and U the superficial velocity. With the fluid alone pushed by a body force the
-drag on the body is G (1 - c) tau, hence K_sim = F_drag / ((1 - c) scale U). The first version
-compared F_drag itself and was 3.5 % low for that reason alone.
+drag on the body is G (1 - c) tau, hence K_sim = F_drag / ((1 - c) scale U).
 
-Nondimensional units: a = 1, rho0 = 1, nu = 1 (see ``scenes.colloid_cases``). Measured with the
-quintic kernel, h = dx, float32, a = n_radius dx, on 2 shared CPU cores (wall times include
-compilation and a machine load of ~10):
-
-* stokes_drag 2D, box 10 a: K / K_ref - 1 = -0.29 % (a = 4 dx; K = 0.9749 vs 0.9777), force
-  balance 0.12 %; box 6 a: -0.29 %, force balance 0.34 %.
-  3D, a = 3 dx, cube 4 a: +7.7 % (the 3 dx lattice sphere holds 1.20 x its volume; force
-  balance 0.02 %); a = 4 dx, cube 5 a (8000 particles, t = 10): -0.68 % (K = 2.137 vs 2.152),
-  force balance 0.54 %.
-* sedimentation 2D, a = 4 dx, rho_c = 2 rho0, g = 1e-2: U_rel / U_ref - 1 = +0.26 % (box 10 a),
-  +0.21 % (box 6 a); total momentum < 1e-5 of the body's; spin < 4e-5 of U_rel / a. With
-  g = 1e-3 the 6 a box gave +2.5 %: the per-step displacement (~1e-6 a) was then only a few
-  float32 ulps of the positions. 3D, a = 4 dx, cube 5 a (8000 particles, t = 10, 218 s):
-  +0.43 %, momentum 1e-5 of the body's; a = 3 dx, cube 4 a: -7.2 % (the drag of the same
-  coarse sphere is +7.7 %: member volume 1.20 x nominal).
-* shear_spin 2D, a = 4 dx, gap = period = 10 a, channel Re gamma H^2/nu = 1: Omega / (-gamma/2)
-  = 0.9824 (t = 20), 0.9841 (t = 40) vs the Stokes reference 0.98157 (+0.08 %, +0.26 %);
-  gap = period = 8 a, t = 8: 0.97256 vs 0.97113 (+0.15 %) at a = 4 dx, 0.97264 (+0.16 %) at 6 dx.
-  References: (H, L) = (8, 8) 0.97113, (10, 10) 0.98157 (torque on the held disk 1.0166 x
-  2 pi mu a^2 gamma, rotational resistance 1.0357 x 4 pi mu a^2), (20, 20) 0.99541,
-  (40, 40) 0.99886, (20, 10) 0.96665. The SPH shear rate far from the disk matches the
-  reference's (0.95385 vs 0.95387 of the wall value at x = L/2): the walls and the periodic row
-  lower the spin by ~2 %, the rest of the former 8 % deficit (0.920 at t = 20) was the torque
-  scheme (see ``rigid``: Adami ghost + -2 mu V Omega gave a 1.6 x too large co-rotation torque).
-* rotating_sphere 2D, R_o = 3 a: T / T_exact = 0.913 (a = 4 dx), 0.910 (6), 0.9725 (8): the
-  5 % target is met at a = 8 dx only. (The first version's 0.965 / 1.006 came from a
-  compensating error: its -2 mu V Omega term was too small for the discrete operator.)
-  3D, R_o = 2.5 a: 1.031 (a = 3 dx; member volume 1.20 x nominal), 0.926 (a = 4 dx,
-  member volume 1.044 x) -- NOT within 5 % at a = 4 dx; 0.975 at a = 5 dx (member volume
-  1.054 x, 15,408 particles): the 5 % target is met at a = 5 dx.
-  The deficit is rotation-specific (the drag is right at the same resolution) and behaves like
-  a no-slip radius ~dx/4 (2D) / ~dx/6 (3D) inside the member-volume radius for the rotational
-  flow. The SPH *flow* is right: the 2D a = 4 dx velocity profile fits circular Couette flow
-  with an inner radius 1.01 a (rms 0.6 % of Omega a), which transmits 1.02 x the exact torque,
-  while the member forces give 0.913 x. The body torque uses the members' lever arms, shorter
-  than the fluid particles' across each (non-central, Morris) viscous pair; putting the arm at
-  the pair midpoint instead gave 1.043 (4 dx) and 1.038 (8 dx), i.e. no convergence, so the
-  member arm (first-order error, 0.913 -> 0.9725) is kept.
-* angular momentum (spin-down of a free disk / sphere in fluid at rest, periodic box, 1-2 spin-
-  down times): the total changes by 6.3 % (2D, a = 4 dx) / 5.1 % (3D, a = 4 dx; 16.9 % at
-  a = 3 dx) of the angular momentum the body hands to the fluid; linear momentum is conserved
-  to round-off (tests/test_rigid.py).
+Nondimensional units: a = 1, rho0 = 1, nu = 1 (see ``scenes.colloid_cases``); a = n_radius dx.
+The 5 % tolerances are met at moderate resolution for the drag and sedimentation cases (a = 4 dx)
+and need a finer sphere for the rotating body (a = 8 dx in 2D, 5 dx in 3D): the member-particle
+torque of a rotating body converges at first order in dx. Measured values per resolution are in
+docs/notes/2026-12-24-core-history.md.
 """
 
 from __future__ import annotations
@@ -72,8 +34,11 @@ import time
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
+from jaxsph import units
+from jaxsph.colloids import magnetics as mag
 from jaxsph.colloids import rigid
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import colloid_cases
@@ -344,9 +309,10 @@ def sedimentation(**overrides):
 
 
 def dipole_reference(pos, m):
-    """Force on each dipole and the field of the others at it, by the SI closed form of
-    DESIGN.md Sec. 3, evaluated independently of ``magnetics`` (numpy float64 double loop):
-    (F (N, D) [N], B (N, D) [T])."""
+    """Force on each dipole and the field of the others at it, by the SI point-dipole closed form
+    (F_j = 3 mu0 / (4 pi r^4) [(m_i.e) m_j + (m_j.e) m_i + (m_i.m_j) e - 5 (m_i.e)(m_j.e) e],
+    B_i(r_j) = mu0 / (4 pi r^3) [3 e (e.m_i) - m_i], e the unit vector from i to j), evaluated
+    independently of ``magnetics`` (numpy float64 double loop): (F (N, D) [N], B (N, D) [T])."""
     mu0 = 4e-7 * math.pi
     f = np.zeros_like(pos)
     b = np.zeros_like(pos)
@@ -365,16 +331,11 @@ def dipole_reference(pos, m):
 
 def dipole_pair(moment_emu=2e-5, distance_um=120.0, field_oe=50.0, n_random=5, seed=0):
     """Two dipoles given in lab units (emu, um, Oe), converted by ``units``: the side-by-side
-    repulsion 3 mu0 m^2/(4 pi d^4) (5.79e-7 N for DESIGN's 2e-5 emu at 120 um) and twice that
+    repulsion 3 mu0 m^2/(4 pi d^4) (5.79e-7 N for two 2e-5 emu moments at 120 um) and twice that
     as attraction head to tail; then ``n_random`` random pairs (positions within 3 d, random
     orientations, a random external field of |B| = field_oe) against the closed form.
     Metric: the largest relative error of force and torque (tolerance 1e-6 in float64,
     1e-4 in float32)."""
-    import jax.numpy as jnp
-
-    from jaxsph.colloids import magnetics as mag
-    from jaxsph import units
-
     for k, v in dict(moment_emu=moment_emu, distance_um=distance_um, field_oe=field_oe).items():
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ConfigError(f"dipole_pair: {k} = {v!r}: must be a positive finite number")
