@@ -29,12 +29,7 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               alpha_t = 1.1e-6 (N s/m, optional), alpha_r = 5.4e-15 (N m s, optional),
               alpha_r_factor = 1.0, inertia_factor = 1.0 (multiplies I = 2/5 m a^2),
               kappa = 6.7e-7 (N/m, optional), noise = 0.0 (rad^2/s),
-              disc_radius = "1.2 mm" (optional), hydro = 0.0 (rollers: strength of the
-              wall-rotlet hydrodynamic coupling, reduced.roller_wall_flow; > 0 switches it on),
-              friction = 0.0 (rollers: tangential contact friction gamma_c / alpha_t,
-              reduced.roller_contact_friction; > 0 switches it on),
-              friction_mode = "full" (or "alignment": only the rolling-alignment part,
-              reduced.roller_alignment_friction),
+              disc_radius = "1.2 mm" (optional),
               noise_mode = "isotropic" (rollers: or "heading", noise about the wall normal only),
               align = 0.0, selfalign = 0.0 (rollers: heading alignment with the neighbours'
               rolling and toward the confinement force, reduced.roller_heading_rate; > 0
@@ -78,8 +73,7 @@ TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is tr
 _SECTIONS = {
     "model": {"kind", "n", "seed"},
     "params": {"radius", "moment", "alpha_s", "viscosity", "alpha_t", "alpha_r", "alpha_r_factor",
-               "inertia_factor", "kappa", "noise", "disc_radius", "hydro", "friction",
-               "friction_mode", "noise_mode", "align", "selfalign"},
+               "inertia_factor", "kappa", "noise", "disc_radius", "noise_mode", "align", "selfalign"},
     "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
     "grid": set(GRID_KEYS),
     "phases": {"gas", "flock", "vortex"},
@@ -101,9 +95,6 @@ class SweepConfig:
     inertia_factor: float = 1.0  # effective moment of inertia / (2/5 m a^2)
     kappa: Optional[float] = None
     noise: float = 0.0
-    hydro: float = 0.0  # wall-rotlet coupling strength (rollers)
-    friction: float = 0.0  # contact friction gamma_c / alpha_t (rollers)
-    friction_mode: str = "full"  # reduced.ReducedStatic.friction_mode
     noise_mode: str = "isotropic"  # reduced.ReducedStatic.noise_mode (rollers)
     align: float = 0.0  # heading alignment with the neighbours (rollers, reduced.roller_heading_rate)
     selfalign: float = 0.0  # heading turn toward the confinement force (rollers)
@@ -163,13 +154,9 @@ def config_from_dict(d: dict) -> SweepConfig:
         kw["moment"] = units.parse_quantity(p["moment"], "moment", "params.moment")
     if "viscosity" in p:
         kw["viscosity"] = units.parse_quantity(p["viscosity"], "viscosity", "params.viscosity")
-    for k in ("alpha_s", "alpha_r_factor", "noise", "hydro", "friction", "align", "selfalign"):
+    for k in ("alpha_s", "alpha_r_factor", "noise", "align", "selfalign"):
         if k in p:
             kw[k] = _num(p[k], f"params.{k}", 0.0)
-    if "friction_mode" in p:
-        if p["friction_mode"] not in R.FRICTION_MODES:
-            raise ConfigError(f"params.friction_mode: {p['friction_mode']!r}; allowed: {', '.join(R.FRICTION_MODES)}")
-        kw["friction_mode"] = p["friction_mode"]
     if "noise_mode" in p:
         if p["noise_mode"] not in R.NOISE_MODES:
             raise ConfigError(f"params.noise_mode: {p['noise_mode']!r}; allowed: {', '.join(R.NOISE_MODES)}")
@@ -255,16 +242,6 @@ def build_model(cfg: SweepConfig, dtype=None):
         if cfg.kind != "rollers":
             raise ConfigError("params.noise_mode: 'heading' noise is a rollers option; spinners take 'isotropic'")
         st = dataclasses.replace(st, noise_mode=cfg.noise_mode)
-    if cfg.hydro > 0:
-        if cfg.kind != "rollers":
-            raise ConfigError("params.hydro: the wall-rotlet coupling is a rollers term; use 0 for spinners")
-        p = p._replace(hydro=jnp.asarray(cfg.hydro, p.f.dtype))
-        st = dataclasses.replace(st, hydrodynamics=True)
-    if cfg.friction > 0:
-        if cfg.kind != "rollers":
-            raise ConfigError("params.friction: the contact friction is a rollers term; use 0 for spinners")
-        p = p._replace(friction=jnp.asarray(cfg.friction, p.f.dtype))
-        st = dataclasses.replace(st, contact_friction=True, friction_mode=cfg.friction_mode)
     if cfg.align > 0 or cfg.selfalign > 0:
         if cfg.kind != "rollers":
             raise ConfigError("params.align/selfalign: the heading alignment is a rollers term; use 0 for spinners")

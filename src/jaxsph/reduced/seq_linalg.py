@@ -5,7 +5,7 @@ Why: on the CPU backend jaxlib's batched LAPACK kernels (``lapack_spotrf_ffi``,
 and block their own pool thread until the pieces are done. Two such calls at once on a small
 pool can wait on each other for ever; with several host devices
 (``--xla_force_host_platform_device_count``) the sharded sweeps hung this way (see
-``reduced._spd_solve_mode``). Here the batched form of each function is a ``lax.map``
+``reduced.solve.unbatched_cholesky``). Here the batched form of each function is a ``lax.map``
 over the batch: every LAPACK call has no batch dimension and runs on the calling thread.
 
 A plain ``lax.map`` over a batch axis that jit shards over devices would make each device
@@ -15,7 +15,7 @@ shard of the batch (batch axis sharded as the first operand's, every other axis 
 Nested vmaps merge their batch axes into one before the map.
 
 Differentiation: ``custom_vmap`` functions are not meant to be differentiated in reverse
-mode here; ``reduced._spd_solver`` only factors ``stop_gradient(a)`` and uses the solve inside
+mode here; ``reduced.solve.spd_solver`` only factors ``stop_gradient(a)`` and uses the solve inside
 ``jax.lax.custom_linear_solve``, which differentiates implicitly without differentiating the
 solve itself (its derivative is one more solve with the same factor).
 """
@@ -101,7 +101,7 @@ _cho_solve = sequential(lambda c, b: jax.scipy.linalg.cho_solve((c, True), b), o
 def cho_factor(a):
     """Lower Cholesky factor of one SPD matrix a (n, n); one unbatched LAPACK call per member under vmap.
     Not differentiable (neither mode): use it on a ``stop_gradient`` matrix inside
-    ``jax.lax.custom_linear_solve``, as ``reduced._spd_solver`` does."""
+    ``jax.lax.custom_linear_solve``, as ``reduced.solve.spd_solver`` does."""
     return _cho_factor(a)
 
 
