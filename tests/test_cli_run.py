@@ -1,7 +1,11 @@
-"""`jaxsph run` end to end: the bundled example, unstable runs, overwrite and resume rules."""
+"""`jaxsph run` end to end: the bundled example, unstable runs, overwrite and resume rules; the
+command's top-level options (--help, --version, --x64)."""
 
 import re
+import subprocess
+import sys
 import time
+import types
 from pathlib import Path
 
 import h5py
@@ -234,3 +238,43 @@ def test_force_dt_on_a_fluid_run_is_refused_before_the_output_is_touched(tmp_pat
         assert (str(f.attrs["status"]), int(f["step"].shape[0])) == before
         assert before[0].startswith("unstable")
     assert (tmp_path / "o.ckpt.h5").exists()
+
+
+def _python(code):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+
+
+def test_help_and_version_do_not_import_jax():
+    """`jaxsph --help` and `jaxsph --version` answer without importing jax; the help text is plain."""
+    code = ("import sys\nfrom jaxsph.cli import main\nfor argv in (['--help'], ['--version']):\n"
+            "    try:\n        main(argv)\n    except SystemExit as e:\n        assert e.code == 0, e.code\n"
+            "print('JAX_IMPORTED', 'jax' in sys.modules)\n")
+    res = _python(code)
+    assert res.returncode == 0, res.stderr
+    assert "JAX_IMPORTED False" in res.stdout
+    assert "jaxsph 0.1.0" in res.stdout.splitlines()
+    assert "usage: jaxsph" in res.stdout and "``" not in res.stdout
+
+
+def test_version_option_prints_the_package_version(capsys):
+    import jaxsph
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"jaxsph {jaxsph.__version__}" == "jaxsph 0.1.0"
+
+
+@pytest.mark.parametrize("argv", [["--x64", "fake"], ["fake", "--x64"], ["fake"]])
+def test_x64_is_accepted_before_or_after_the_subcommand(monkeypatch, argv):
+    """--x64 on either side of the subcommand reaches the jax settings and the subcommand's args."""
+    seen = {}
+    fake = types.ModuleType("jaxsph_test_fake_command")
+    fake.add_arguments = lambda parser: parser.add_argument("--flag", action="store_true")
+    fake.main = lambda args: seen.setdefault("x64", args.x64) and 0
+    monkeypatch.setitem(sys.modules, fake.__name__, fake)
+    monkeypatch.setitem(cli.SUBCOMMANDS, "fake", (fake.__name__, "a test subcommand"))
+    monkeypatch.setattr(cli, "_configure_jax", lambda cache, x64: seen.setdefault("configured_x64", x64))
+    assert cli.main(argv) == 0
+    want = "--x64" in argv
+    assert seen == {"x64": want, "configured_x64": want}

@@ -4,6 +4,10 @@ Each subcommand lives in its own module, which provides ``add_arguments(parser)`
 ``main(args) -> int``; this file only dispatches and turns boundary errors into one-line
 messages with a non-zero exit status (2 for bad input, 3 for an unstable run or a
 NaN/overflow, e.g. a calibration whose loss or gradient became non-finite).
+
+Only the chosen subcommand's module is imported, and jax only once a subcommand is given, so
+``jaxsph --help`` and ``jaxsph --version`` start fast. ``--x64`` may stand before or after the
+subcommand.
 """
 
 from __future__ import annotations
@@ -13,7 +17,11 @@ import importlib
 import os
 import sys
 
+from jaxsph import __version__, process
 from jaxsph.errors import ConfigError, InputError, UnstableRunError
+
+DESCRIPTION = "Differentiable SPH simulator of magnetic colloidal rollers and spinners, written in JAX."
+X64_HELP = "run in float64 (default float32)"
 
 SUBCOMMANDS = {
     "run": ("jaxsph.driver", "run a simulation from a TOML config, writing HDF5 output"),
@@ -26,11 +34,14 @@ SUBCOMMANDS = {
 
 def build_parser(command=None) -> argparse.ArgumentParser:
     """The parser; only ``command``'s module is imported (keeps start-up fast and robust)."""
-    parser = argparse.ArgumentParser(prog="jaxsph", description=__doc__.splitlines()[0])
-    parser.add_argument("--x64", action="store_true", help="run in float64 (default float32)")
+    parser = argparse.ArgumentParser(prog="jaxsph", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"jaxsph {__version__}")
+    parser.add_argument("--x64", action="store_true", help=X64_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
+        # also accepted after the subcommand; SUPPRESS keeps a top-level --x64 when it is absent here
+        p.add_argument("--x64", action="store_true", default=argparse.SUPPRESS, help=X64_HELP)
         if name == command:
             importlib.import_module(module).add_arguments(p)
         p.set_defaults(_module=module)
@@ -62,23 +73,26 @@ def compilation_cache_dir():
     return d if os.access(d, os.W_OK) else None
 
 
+def _configure_jax(cache, x64):
+    """Point jax at the compilation cache directory (None: leave it) and switch float64 on."""
+    if cache is None and not x64:
+        return
+    import jax
+
+    if cache is not None:
+        jax.config.update("jax_compilation_cache_dir", cache)
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+
+
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    argv = list(sys.argv[1:] if argv is None else argv)
     # malloc thresholds and one OpenBLAS thread (jaxsph.process); before any import that
     # could load scipy's OpenBLAS
-    from jaxsph import process
-
     process.configure()
-    cache = compilation_cache_dir()
-    if cache is not None:
-        import jax
-
-        jax.config.update("jax_compilation_cache_dir", cache)
-    if "--x64" in argv:
-        import jax
-
-        jax.config.update("jax_enable_x64", True)
     command = next((a for a in argv if not a.startswith("-")), None)
+    if command in SUBCOMMANDS:  # jax settings before the subcommand's module (and jax) is imported
+        _configure_jax(cache=compilation_cache_dir(), x64="--x64" in argv)
     parser = build_parser(command if command in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
     mod = importlib.import_module(args._module)
