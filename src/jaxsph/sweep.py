@@ -32,8 +32,8 @@ Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
               disc_radius = "1.2 mm" (optional),
               noise_mode = "isotropic" (rollers: or "heading", noise about the wall normal only),
               align = 0.0, selfalign = 0.0 (rollers: heading alignment with the neighbours'
-              rolling and toward the confinement force, reduced.roller_heading_rate; > 0
-              switches it on)
+              rolling and toward the confinement force, reduced.HeadingAlignment; > 0
+              adds the term)
     [time]    steps_per_period = 40 (spinners: 320), n_sub = 10, n_periods = 60, window_periods = 20
               (n_sub is a minimum: build_model raises it to reduced.required_n_sub of the
               grid's fastest point, min f and max H0, and prints the value used)
@@ -68,7 +68,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 GRID_KEYS = ("f", "H0")
-TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is traced
+NOISE_MODES = ("isotropic", "heading")  # [params] noise_mode
+TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is traced (see trace_count)
 
 _SECTIONS = {
     "model": {"kind", "n", "seed"},
@@ -95,8 +96,8 @@ class SweepConfig:
     inertia_factor: float = 1.0  # effective moment of inertia / (2/5 m a^2)
     kappa: Optional[float] = None
     noise: float = 0.0
-    noise_mode: str = "isotropic"  # reduced.ReducedStatic.noise_mode (rollers)
-    align: float = 0.0  # heading alignment with the neighbours (rollers, reduced.roller_heading_rate)
+    noise_mode: str = "isotropic"  # "heading": the noise is a reduced.HeadingNoise term (rollers)
+    align: float = 0.0  # heading alignment with the neighbours (rollers, reduced.HeadingAlignment)
     selfalign: float = 0.0  # heading turn toward the confinement force (rollers)
     disc_radius: Optional[float] = None
     steps_per_period: int = 40
@@ -158,8 +159,8 @@ def config_from_dict(d: dict) -> SweepConfig:
         if k in p:
             kw[k] = _num(p[k], f"params.{k}", 0.0)
     if "noise_mode" in p:
-        if p["noise_mode"] not in R.NOISE_MODES:
-            raise ConfigError(f"params.noise_mode: {p['noise_mode']!r}; allowed: {', '.join(R.NOISE_MODES)}")
+        if p["noise_mode"] not in NOISE_MODES:
+            raise ConfigError(f"params.noise_mode: {p['noise_mode']!r}; allowed: {', '.join(NOISE_MODES)}")
         kw["noise_mode"] = p["noise_mode"]
     if "inertia_factor" in p:
         kw["inertia_factor"] = _num(p["inertia_factor"], "params.inertia_factor", 0.0)
@@ -238,15 +239,20 @@ def build_model(cfg: SweepConfig, dtype=None):
     else:
         s0, p, st = R.spinners_scene(cfg.n, kappa=cfg.kappa or 0.0, **common)
     p = p._replace(alpha_r=p.alpha_r * cfg.alpha_r_factor, inertia=p.inertia * cfg.inertia_factor)
-    if cfg.noise_mode != "isotropic":
-        if cfg.kind != "rollers":
-            raise ConfigError("params.noise_mode: 'heading' noise is a rollers option; spinners take 'isotropic'")
-        st = dataclasses.replace(st, noise_mode=cfg.noise_mode)
+    terms = []
     if cfg.align > 0 or cfg.selfalign > 0:
         if cfg.kind != "rollers":
             raise ConfigError("params.align/selfalign: the heading alignment is a rollers term; use 0 for spinners")
-        p = p._replace(align=jnp.asarray(cfg.align, p.f.dtype), selfalign=jnp.asarray(cfg.selfalign, p.f.dtype))
-        st = dataclasses.replace(st, heading_alignment=True)
+        terms.append(R.heading_alignment(cfg.align, cfg.selfalign, dtype=p.f.dtype))
+    if cfg.noise_mode == "heading":
+        if cfg.kind != "rollers":
+            raise ConfigError("params.noise_mode: 'heading' noise is a rollers option; spinners take 'isotropic'")
+        # the noise turns the rolling direction only: a HeadingNoise term instead of the isotropic noise
+        p = p._replace(noise=jnp.zeros_like(p.noise))
+        st = dataclasses.replace(st, rotational_noise=False)
+        if cfg.noise > 0:
+            terms.append(R.heading_noise(cfg.noise, dtype=p.f.dtype))
+    p = p._replace(terms=tuple(terms))
     # every grid point shares one static (one compilation): raise n_sub so that the sub-step
     # resolves the fastest rotation of the grid (reduced.required_n_sub; under-resolved
     # sub-steps made lone rollers roll spuriously at low f / high H0)
@@ -282,6 +288,16 @@ def point_metrics(traj: R.Trajectory, params: R.ReducedParams, static: R.Reduced
 
 
 _RUNNERS = {}
+
+
+def trace_count() -> int:
+    """How many times a batched simulation has been traced (compiled) in this process."""
+    return TRACE_COUNT["batch"]
+
+
+def clear_runner_cache():
+    """Forget the jitted batch runners (the next ``run_sweep`` traces again)."""
+    _RUNNERS.clear()
 
 
 def batch_runner(static: R.ReducedStatic, n_window: int):

@@ -19,15 +19,14 @@ import numpy as np
 from jaxsph.errors import ConfigError
 
 KINDS = ("rollers", "spinners")
-NOISE_MODES = ("isotropic", "heading")  # ReducedStatic.noise_mode
 
 
 class RollerState(NamedTuple):
     """Rollers: r (N, 2) [m], u (N, 3) unit moments, omega (N, 3) [rad/s], t () [s], key (2,).
 
     vbar (N, 2) [m/s]: the rolling velocity averaged over about the last field period (an
-    exponential average, see ``terms.roller_heading_rate``); carried only with
-    ``ReducedStatic.heading_alignment`` (None otherwise; ``simulate`` starts it at zero).
+    exponential average, see ``terms.roller_heading_rate``); carried only with a
+    ``terms.HeadingAlignment`` term (None otherwise; ``simulate`` starts it at zero).
     """
 
     r: jax.Array
@@ -65,10 +64,9 @@ class ReducedParams(NamedTuple):
     noise        rotational diffusion coefficient of the moment direction D_r [rad^2/s]
     lubrication  viscosity of the squeeze film between approaching spinners [Pa s]
                  (0 = none; spinners only, see ``spinners.spinner_lubrication``)
-    align        rollers: heading alignment with the neighbours' rolling [-] (0 = none;
-                 ``terms.roller_heading_rate``; used with ReducedStatic.heading_alignment)
-    selfalign    rollers: turn of the rolling direction toward the confinement force [-]
-                 (0 = none; same term)
+    terms        tuple of optional rollers terms (``terms.HeadingAlignment``,
+                 ``terms.HeadingNoise``), each a pytree of array parameters; () = none. Which
+                 terms are present is part of the pytree structure (a change recompiles).
     """
 
     alpha_s: jax.Array
@@ -83,8 +81,7 @@ class ReducedParams(NamedTuple):
     kappa: jax.Array
     noise: jax.Array
     lubrication: jax.Array
-    align: jax.Array
-    selfalign: jax.Array
+    terms: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,15 +100,9 @@ class ReducedStatic:
       Cholesky factor (less memory traffic at N ~ 200; see docs/model_reduced.md).
     dipole_cutoff: optional pair cutoff [m] of the dipole interaction (None = all pairs).
     flow: optional V(r, t) -> (N, 2) fluid velocity for spinners (a hashable callable).
-    rotational_noise: draw the rotational noise of strength params.noise (default True);
-      False skips the random numbers (same result as noise = 0, cheaper). The scene builders
-      set it to ``noise > 0``.
-    noise_mode: rollers only: "isotropic" (a random rotation vector about all three axes) or
-      "heading" (a random rotation about the wall normal only: the rolling direction
-      diffuses with D_r = params.noise, the rocking is untouched). Spinners take "isotropic".
-    heading_alignment: rollers only: turn each roller's rocking plane about the wall normal
-      at the rate of ``terms.roller_heading_rate`` (strengths params.align, params.selfalign)
-      and carry ``RollerState.vbar``.
+    rotational_noise: draw the isotropic rotational noise of strength params.noise (default
+      True); False skips the random numbers (same result as noise = 0, cheaper). The scene
+      builders set it to ``noise > 0``. (The heading noise is a term, ``terms.HeadingNoise``.)
     """
 
     kind: str
@@ -127,18 +118,10 @@ class ReducedStatic:
     dipole_cutoff: Optional[float] = None
     flow: Optional[Callable] = None
     rotational_noise: bool = True
-    noise_mode: str = "isotropic"
-    heading_alignment: bool = False
 
     def __post_init__(self):
-        if self.noise_mode not in NOISE_MODES:
-            raise ConfigError(f"noise_mode: {self.noise_mode!r}; allowed: {', '.join(NOISE_MODES)}")
         if self.kind not in KINDS:
             raise ConfigError(f"kind: {self.kind!r} is not a model; allowed: {', '.join(KINDS)}")
-        if self.kind == "spinners" and self.heading_alignment:
-            raise ConfigError("heading_alignment: a rollers option (spinners have no rolling direction)")
-        if self.kind == "spinners" and self.noise_mode != "isotropic":
-            raise ConfigError(f"noise_mode: {self.noise_mode!r} is a rollers option; spinners take 'isotropic'")
         if (self.dt is None) == (self.steps_per_period is None):
             raise ConfigError("time step: give exactly one of dt [s] or steps_per_period")
         if self.dt is not None and not (self.dt > 0):
@@ -187,24 +170,30 @@ class Trajectory(NamedTuple):
     spin: Optional[jax.Array] = None
 
 
-def make_params(*, alpha_s, alpha_t, alpha_r, f, b0, moment, radius, mass, inertia, kappa=0.0,
-                noise=0.0, lubrication=0.0, align=0.0, selfalign=0.0, dtype=None) -> ReducedParams:
-    """Build :class:`ReducedParams` from SI numbers, every leaf an array of ``dtype``.
-
-    ConfigError for non-finite values, negative lubrication/align/selfalign, or
-    non-positive alpha_t, alpha_r, radius, moment, f.
-    """
-    dtype = dtype or jnp.zeros(()).dtype
-    vals = dict(alpha_s=alpha_s, alpha_t=alpha_t, alpha_r=alpha_r, f=f, b0=b0, moment=moment,
-                radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise,
-                lubrication=lubrication, align=align, selfalign=selfalign)
+def check_values(vals, nonnegative=(), positive=()):
+    """ConfigError unless every value of ``vals`` (name -> number or array) is finite, those
+    named in ``nonnegative`` are >= 0 and those in ``positive`` > 0."""
     for k, v in vals.items():
         if not np.all(np.isfinite(np.asarray(v, dtype=float))):
             raise ConfigError(f"{k}: must be finite, got {v}")
-    for k, unit in (("lubrication", " Pa s"), ("align", ""), ("selfalign", "")):
+    for k in nonnegative:
         if np.any(np.asarray(vals[k], dtype=float) < 0):
-            raise ConfigError(f"{k}: must be >= 0{unit}, got {vals[k]}")
-    for k in ("alpha_t", "alpha_r", "radius", "moment", "f"):
+            raise ConfigError(f"{k}: must be >= 0, got {vals[k]}")
+    for k in positive:
         if np.any(np.asarray(vals[k], dtype=float) <= 0):
             raise ConfigError(f"{k}: must be > 0, got {vals[k]}")
-    return ReducedParams(**{k: jnp.asarray(v, dtype) for k, v in vals.items()})
+
+
+def make_params(*, alpha_s, alpha_t, alpha_r, f, b0, moment, radius, mass, inertia, kappa=0.0,
+                noise=0.0, lubrication=0.0, terms=(), dtype=None) -> ReducedParams:
+    """Build :class:`ReducedParams` from SI numbers, every leaf an array of ``dtype``.
+
+    ``terms``: optional term objects (``terms.heading_alignment``, ``terms.heading_noise``).
+    ConfigError for non-finite values, negative lubrication [Pa s], or non-positive alpha_t,
+    alpha_r, radius, moment, f.
+    """
+    dtype = dtype or jnp.zeros(()).dtype
+    vals = dict(alpha_s=alpha_s, alpha_t=alpha_t, alpha_r=alpha_r, f=f, b0=b0, moment=moment,
+                radius=radius, mass=mass, inertia=inertia, kappa=kappa, noise=noise, lubrication=lubrication)
+    check_values(vals, nonnegative=("lubrication",), positive=("alpha_t", "alpha_r", "radius", "moment", "f"))
+    return ReducedParams(**{k: jnp.asarray(v, dtype) for k, v in vals.items()}, terms=tuple(terms))

@@ -100,16 +100,25 @@ def roller_step(state: RollerState, params: ReducedParams, static: ReducedStatic
     key, k_noise = jax.random.split(state.key)
     pp = pair_pass(state.r, state.u, params, static.dipole_cutoff)
     e = decay(params, h, static.overdamped)
-    if static.rotational_noise:
-        noise = terms.rotational_noise(k_noise, params, h, static.n_sub, state.u.shape, state.u.dtype,
-                                       heading=static.noise_mode == "heading")
+    align = terms.find(params.terms, terms.HeadingAlignment)
+    heading_noise = terms.find(params.terms, terms.HeadingNoise)
+    n = state.u.shape[0]
+    if static.rotational_noise and heading_noise is not None:
+        k_noise, k_heading = jax.random.split(k_noise)
     else:
-        noise = jnp.zeros((static.n_sub,) + state.u.shape, state.u.dtype)
+        k_heading = k_noise
+    kicks = []  # rotation vectors (n_sub, N, 3) of the rotational noise
+    if static.rotational_noise:  # isotropic: about all three axes, D_r = params.noise
+        kicks.append(jnp.sqrt(2.0 * params.noise * h) * jax.random.normal(
+            k_noise, (static.n_sub,) + state.u.shape, state.u.dtype))
+    if heading_noise is not None:
+        kicks.append(heading_noise.kicks(k_heading, h, static.n_sub, n, state.u.dtype))
+    noise = sum(kicks[1:], kicks[0]) if kicks else jnp.zeros((static.n_sub,) + state.u.shape, state.u.dtype)
     u, omega, theta = rotational_substeps(pp.t_xy, pp.w_z, state.u, state.omega, noise, state.t, h, e,
                                           params.b0, params.f, params.moment, params.alpha_r)
     roll = params.alpha_s * params.radius * jnp.cross(theta, _Z)[:, :2]
     vbar = state.vbar
-    if static.heading_alignment:  # turn the rocking planes for the next step
-        u, omega, vbar = terms.heading_alignment_update(u, omega, vbar, state.r, roll, dt, params)
+    if align is not None:  # turn the rocking planes for the next step
+        u, omega, vbar = align.update(u, omega, vbar, state.r, roll, dt, params)
     r = state.r + implicit_solve((pp.k_xx, pp.k_xy, pp.k_yy), params, dt, params.alpha_t * roll + dt * pp.force)
     return RollerState(r=r, u=u, omega=omega, t=state.t + dt, key=key, vbar=vbar)

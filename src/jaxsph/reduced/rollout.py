@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsph.errors import ConfigError
+from jaxsph.reduced import terms
 from jaxsph.reduced.params import ReducedParams, ReducedStatic, RollerState, SpinnerState, Trajectory
 from jaxsph.reduced.rollers import roller_step
 from jaxsph.reduced.solve import IMPLICIT_FACTOR
@@ -36,7 +37,10 @@ def simulate(state0, params: ReducedParams, static: ReducedStatic):
     once-per-period frames stay at the field's zero crossing over long float32 runs.
     """
     every = static.every
-    if static.heading_alignment and state0.vbar is None:
+    if static.kind == "spinners" and params.terms:
+        raise ConfigError("terms: heading alignment and heading noise are rollers terms (spinners have no "
+                          "rolling direction)")
+    if terms.find(params.terms, terms.HeadingAlignment) is not None and state0.vbar is None:
         state0 = state0._replace(vbar=jnp.zeros_like(state0.r))
     one_step = lambda s: step(s, params, static)
     if static.checkpoint and static.checkpoint_steps:
