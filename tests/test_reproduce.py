@@ -45,16 +45,6 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     assert "done in" in said[-1], said
 
 
-def test_unavailable_figure_exits_2_with_one_line(tmp_path, capsys, monkeypatch):
-    """A figure listed in UNAVAILABLE (none at present; fig6 was until session 24) is refused, not faked."""
-    monkeypatch.setitem(RP.UNAVAILABLE, "fig6", "a full-model run of the 220-colloid vortex")
-    assert cli.main(["reproduce", "fig6", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1
-    assert "fig6: not available yet: needs a full-model run" in err
-    assert not (tmp_path / "report.md").exists()  # no fake result
-
-
 @pytest.mark.parametrize("argv,word", [(["reproduce", "fig12"], "fig12"), (["reproduce", "fig3", "--scale", "huge"], "--scale"),
                                        (["reproduce", "fig7", "--seed", "-1"], "--seed"),
                                        (["reproduce", "fig8", "--roller-resolution", "5"], "--roller-resolution")])
@@ -66,10 +56,13 @@ def test_bad_names_exit_2(argv, word, capsys):
 
 def test_roller_resolution_picks_the_friction_fitted_there():
     """--roller-resolution 4 runs the full-model roller at 4 spacings per radius with zeta = 1.24
-    (refitted there); the scale's own resolution keeps 0.94; everything else is FULL_ROLLER_SETTING."""
+    (set there); the scale's own resolution keeps 0.94; everything else is FULL_ROLLER_SETTING."""
     import dataclasses
 
-    base = dict(RP.FULL_ROLLER_SETTING)
+    from jaxsph.scenes import presets
+
+    assert RP.FULL_ROLLER_SETTING == presets.FULL_ROLLER == presets.FullRollerSetting()
+    base = RP.FULL_ROLLER_SETTING.kwargs()
     for n, zeta in ((3, 0.94), (4, 1.24)):
         runs = RP.Runs(dataclasses.replace(RP.SCALES["paper"], roller_n_radius=n))
         got = dict(runs.full_roller_setting())
@@ -86,7 +79,7 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
     from jaxsph.validation import rollers as VR
     from jaxsph.scenes import roller_cases
 
-    sc = roller_cases.single_roller(n_radius=2, **dict(RP.FULL_ROLLER_SETTING))
+    sc = roller_cases.single_roller(n_radius=2, **RP.FULL_ROLLER_SETTING.kwargs())
     assert float(sc.ext.wall.friction_load_max) == 1.0 and sc.static.pressure_closure is True
     assert sc.static.conserve_volume is True  # the volume held, the background pressure stated instead
     np.testing.assert_allclose(float(sc.params.p_background), 0.0065 * float(sc.params.rho0 * sc.params.c0**2),
@@ -107,24 +100,21 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
 def test_params_file_replaces_the_roller_parameters():
     """--params: the roller phases are built from the sweep config's [params] at the phase's
     (f, H0), one n_sub for all phases (one compilation), and the report line names them."""
-    from pathlib import Path
-
     from jaxsph import reduced as R
     from jaxsph import sweep, units
 
-    path = Path(__file__).resolve().parents[1] / "calibrate" / "sweep_rollers_hydro.toml"
-    cfg = sweep.load_config(path)
-    runs = RP.Runs(RP.SCALES["small"], roller_params=cfg, params_source=str(path))
+    cfg = sweep.load_config(HEADING_TOML)
+    runs = RP.Runs(RP.SCALES["small"], roller_params=cfg, params_source=HEADING_TOML)
     s0, p, st = runs._roller_model(35.0, 50.0)
     _, p_ref, _ = R.rollers_scene(48, f=35.0, h0_oe=50.0)
-    assert s0.r.shape == (48, 2) and st.hydrodynamics and float(p.hydro) == cfg.hydro
+    assert s0.r.shape == (48, 2) and float(p.alpha_s) == pytest.approx(cfg.alpha_s)
     assert float(p.f) == 35.0 and float(p.b0) == pytest.approx(units.oe_to_tesla(50.0))
     assert float(p.inertia) == pytest.approx(cfg.inertia_factor * float(p_ref.inertia), rel=1e-6)
     assert float(p.alpha_r) == pytest.approx(cfg.alpha_r_factor * float(p_ref.alpha_r), rel=1e-6)
     assert runs._roller_model(40.0, 50.0)[2] == st  # same static for every phase
-    import dataclasses  # a heading-noise config reaches the roller static (the report line names it)
-    heading = RP.Runs(RP.SCALES["small"], roller_params=dataclasses.replace(cfg, noise_mode="heading"))
-    assert st.noise_mode == "isotropic" and heading._roller_model(35.0, 50.0)[2].noise_mode == "heading"
+    import dataclasses  # the config's noise mode reaches the roller static (the report line names it)
+    iso = RP.Runs(RP.SCALES["small"], roller_params=dataclasses.replace(cfg, noise_mode="isotropic"))
+    assert st.noise_mode == "heading" and iso._roller_model(35.0, 50.0)[2].noise_mode == "isotropic"
 
 
 def test_params_file_must_be_a_rollers_sweep(tmp_path, capsys):
@@ -137,11 +127,10 @@ def test_params_file_must_be_a_rollers_sweep(tmp_path, capsys):
 
 
 def test_groups_cover_every_figure():
-    assert set(RP.GROUPS["all"]) == set(RP.FIGURES) == set(RP.AVAILABLE) | set(RP.UNAVAILABLE)
-    assert set(RP.RUNNERS) == set(RP.AVAILABLE)
-    assert "fig6" in RP.AVAILABLE and "reduced + wall Stokes flow" in RP.MODEL_WALL_FLOW  # not the full model's field
+    assert set(RP.GROUPS["all"]) == set(RP.FIGURES) == set(RP.RUNNERS)
+    assert "reduced + wall Stokes flow" in RP.MODEL_WALL_FLOW  # not the full model's field
     assert RP.resolve("Fig7") == ("fig7",)
-    assert set(RP.resolve("spinners")) <= set(RP.AVAILABLE)
+    assert set(RP.resolve("spinners")) <= set(RP.FIGURES)
     # a comma-separated list keeps its order and names each figure once
     assert RP.resolve("fig11, Fig7,fig11") == ("fig11", "fig7")
     assert RP.resolve("fig2,spinners") == ("fig2", "fig3")
@@ -157,7 +146,7 @@ def _verdicts(out_dir, fig):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="reduced model, Table II values, small scale (48 rollers, 800 periods): "
                    "signed phi_R = -0.013 (gas, 20 Hz), +0.043 (flock, 35 Hz), +0.000 (vortex, 40 Hz), all 50 Oe; "
-                   "paper ~0 / ~0.24 / ~1 (see reduced.py 'Known limits')")
+                   "paper ~0 / ~0.24 / ~1 (see jaxsph.reduced, 'Known limits')")
 def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     RP.reproduce("fig7", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig7")
@@ -216,7 +205,7 @@ def test_fig11_gas_uncorrelated_vortex_synchronised_220(heading_220):
                    "(paper: uniform, two bands). The field holds unsynchronised moments near its last direction at "
                    "the zero crossing, so the gas crowds -1 (0 % locked); the lone roller's two 40 Hz states "
                    "(-1.00, -0.35) are smeared by the rollers' dipole coupling into a tail over [-1, 0] (0 % locked; "
-                   "benchmarks/roller_flock_bands.py)")
+                   "experiments/rollers/roller_flock_bands.py)")
 def test_fig11_gas_uniform_and_flock_two_bands_220(heading_220):
     num = heading_220["fig11"].numbers
     assert num["gas"]["bands"] == 0 and num["flock"]["bands"] == 2, num
@@ -238,7 +227,7 @@ def test_fig2_spinners_and_wires_small(tmp_path):
                    "Touching spinners lock into co-rotation, so a run's I settles at the senses of a few clusters: "
                    "per-seed <I> at 200 spinners, 200 periods = +0.11 +0.16 +0.07 -0.24 +0.26 +0.07 -0.11 -0.13 "
                    "(seeds 0-7; their mean +0.02 +- 0.06 vanishes as mirror symmetry requires); "
-                   "benchmarks/spinner_imbalance.py")
+                   "experiments/spinners/spinner_imbalance.py")
 def test_fig3_spinner_imbalance_small(tmp_path):
     RP.reproduce("fig3", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig3")
@@ -249,11 +238,10 @@ def test_fig3_spinner_imbalance_small(tmp_path):
 def test_fig4_fig8b_full_model_single_roller_small(tmp_path):
     """~2 min. fig4 runs the full-model lone roller at reproduce.FULL_ROLLER_SETTING (contact
     friction zeta = 0.94, set beforehand for a slip of 0.275; pair cell; lid 5 a above the wall;
-    w tau = 4; since session 23 the closure and the volume held with a background pressure).
-    Measured at this scale (2 spacings per radius, 3 periods, window periods 2-3): straight to
-    0.00 % over 3.80 radii, 1.050 turns per period, V/(w a) = 0.267 (before the volume was held:
-    0.70 % over 4.74 radii, 1.058, 0.335; 0.299 at 3 spacings and 10 periods). The bound 0.4 is
-    this resolution's; the issue's 0.35 holds at 3 spacings."""
+    w tau = 4; the pressure closure and the volume held with a background pressure). Measured at
+    this scale (2 spacings per radius, 3 periods, window periods 2-3): straight to 0.00 % over
+    3.80 radii, 1.050 turns per period, V/(w a) = 0.267 (0.299 at 3 spacings and 10 periods).
+    The bound 0.4 is this resolution's; 0.35 holds at 3 spacings."""
     RP.reproduce("fig4", "small", str(tmp_path))
     res = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "fig4_single_roller.png").is_file()
