@@ -2,8 +2,8 @@
 
 Runs ``scenes.roller_cases.single_roller`` (nondimensional: a = 1, rho0 = nu = 1, B0 = 1;
 drive from (Lambda, w tau) by ``roller_cases.drive_parameters``) with the stable step of
-``validation_rollers.roller_dt``, records the roller's centre and angular velocity at every
-step, and writes the track file of ``jaxsph.calibration`` (kind "track", TRACK_DOC) over the
+``validation.rollers.roller_dt``, records the roller's centre and angular velocity at every
+step, and writes the track file of ``jaxsph.calibration`` (kind "track", ``jaxsph.calibration.track``) over the
 periods after the first ``--skip``:
 
     t0, t1     interval start and end [a^2/nu]
@@ -43,6 +43,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from jaxsph.colloids import contact
+from jaxsph.scenes import roller_cases
+from jaxsph.validation.rollers import roller_dt, run_roller, unwrap_track
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "data" / "full_single_roller_track.csv"
@@ -102,10 +106,6 @@ def main(argv=None):
     ap.add_argument("--max-steps", type=int, default=0, help="timing run: this many steps, no output")
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args(argv)
-
-    from jaxsph.colloids import contact
-    from jaxsph.scenes import roller_cases
-    from jaxsph.validation.rollers import roller_dt, run_roller, unwrap_track
 
     kw = dict(n_radius=args.n_radius, lam=args.lam, omega_tau=args.omega_tau)
     sc = roller_cases.single_roller(**kw)

@@ -8,14 +8,14 @@ array leaves of ReducedParams, so a batch of K candidates x 4 frequencies compil
 One JSON line per candidate is appended to the log (params -> |phi_R|, phi_R_signed, polar,
 speed per frequency, and the objective).
 
-    python calibrate/search_heading.py --n-cand 40 --batch 8 --log calibrate/heading_search_log.jsonl
+    python experiments/calibrate/search_heading.py --n-cand 40 --batch 8 --log experiments/calibrate/heading_search_log.jsonl
 
 With heading alignment (candidates carrying align / selfalign, reduced.roller_heading_rate),
-the scan behind calibrate/sweep_rollers_heading.toml (log calibrate/heading_align_search_log.jsonl):
+the scan behind calibrate/sweep_rollers_heading.toml (log experiments/calibrate/heading_align_search_log.jsonl):
 
-    python calibrate/search_heading.py --cands '[{"inertia_factor": 35, "alpha_r_factor": 13.3,
+    python experiments/calibrate/search_heading.py --cands '[{"inertia_factor": 35, "alpha_r_factor": 13.3,
         "hydro": 0, "kappa": 6.7e-7, "noise": 0.5, "alpha_s": 0.3, "align": 1, "selfalign": 1}]' \
-        --batch 1 --seed 0 --log calibrate/heading_align_search_log.jsonl
+        --batch 1 --seed 0 --log experiments/calibrate/heading_align_search_log.jsonl
 
 Objective (lower is better; 0 = the paper's order at these frequencies):
     gas     max(0, |phi_R|(10) - 0.15) + max(0, 0.2 mm/s - v(10)) / 0.2 mm/s
@@ -25,7 +25,7 @@ Objective (lower is better; 0 = the paper's order at these frequencies):
 
 Caveats (measured): results are chaotic -- the same candidate gives different numbers for another
 scene seed, another n_sub, or (sometimes) another batch composition, so compare candidates over
-seeds, and confirm through the sweep's own path (calibrate/search_heading_grid.py). --n-sub fixes
+seeds, and confirm through the sweep's own path (experiments/calibrate/search_heading_grid.py). --n-sub fixes
 the sub-steps for the whole batch (one compilation); the sweep instead takes required_n_sub of
 its grid. --friction (alignment friction with heading noise and hydro, vmapped 4-32 members,
 N = 64, n_sub 13) hung twice on this CPU machine: all threads in futex waits (gdb), no progress
@@ -150,7 +150,7 @@ def main():
     ap.add_argument("--n-sub", type=int, default=0, help="0: required_n_sub of the lowest f, inertia x10")
     ap.add_argument("--fix", type=str, default="{}", help="JSON dict of fixed values")
     ap.add_argument("--cands", type=str, default="", help="JSON list of candidate dicts (no sampling)")
-    ap.add_argument("--log", type=str, default="calibrate/heading_search_log.jsonl")
+    ap.add_argument("--log", type=str, default="experiments/calibrate/heading_search_log.jsonl")
     ap.add_argument("--tag", type=str, default="")
     a = ap.parse_args()
     f_values = tuple(float(x) for x in a.f.split(","))

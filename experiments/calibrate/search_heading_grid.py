@@ -1,12 +1,12 @@
 """Full 4x4 sweep (f = 10, 25, 40, 60 Hz x H0 = 30, 50, 60, 75 Oe) of one heading-noise candidate
-from calibrate/search_heading.py, through the sweep's own path (config_from_dict, build_model
+from experiments/calibrate/search_heading.py, through the sweep's own path (config_from_dict, build_model
 with its required_n_sub, run_sweep: one batch, one compilation, as `jaxsph sweep`).
 Appends one JSON line (params, seed, n, n_sub, number of traces, |phi_R|, phi_R_signed, polar,
 speed [mm/s], rows f, columns H0) to the log.
 
-    python calibrate/search_heading_grid.py '{"inertia_factor": 88.689, "alpha_r_factor": 5.384,
+    python experiments/calibrate/search_heading_grid.py '{"inertia_factor": 88.689, "alpha_r_factor": 5.384,
         "hydro": 1.061, "kappa": 2.659e-05, "noise": 0.875, "alpha_s": 0.296}' 0 64 \
-        calibrate/heading_search_grid44.jsonl  [F_LIST_JSON [H0_LIST_JSON [N_SUB_MIN]]]
+        experiments/calibrate/heading_search_grid44.jsonl  [F_LIST_JSON [H0_LIST_JSON [N_SUB_MIN]]]
 """
 
 import json
