@@ -24,12 +24,12 @@ Constant per-body data (``Bodies``, arrays, built once by ``make_bodies``):
   velocity/angular velocity is prescribed (kept at its initial value; used by the
   validation cases: a disk spun at fixed Omega, a disk held in place). ``free_trans`` may
   also be (nc, D) (given as (1, D) or (nc, D)), one flag per axis: e.g. (1, 1, 0) lets a sphere translate freely along
-  the wall while its height is held (``validation_rollers.wall_rolling``).
+  the wall while its height is held (``validation.rollers.wall_rolling``).
 
 Discretisation: the members are the points of the scene's cell-centred fluid lattice
 (spacing dx) that lie strictly inside the radius, |x - R| < a; the fluid particles there
 are removed. The member cluster then covers the disk/sphere area/volume to O(dx) and the
-Adami no-slip surface sits close to r = a (measured in the validation cases).
+Adami no-slip surface sits close to r = a (checked by the validation cases).
 
 Coupled step (KDK, same structure as ``integrate.make_step``; dt is one SPH step):
 
@@ -53,45 +53,30 @@ taken relative to the body's own rigid field, v_g = v_j - (v~_j - v_rigid(r~_j))
 r~_j the Shepard means of the member's fluid neighbours (``make_coupled_terms``). Adami's
 2 v_j - v~_j is exact for translation but reads the rigid rotation between r_j and r~_j as slip.
 
-Torque (measured, then derived): the Morris viscous term is the Laplacian form mu lap(v) of the
-viscous force density. That is the right force density for incompressible flow, but the wall
-traction it transmits is mu (n . grad) v, not the Newtonian mu (grad v + grad v^T) . n. The
-difference depends only on the surface velocity, so it vanishes for the velocity *relative to
-the body's rigid motion* (zero on the surface), and the rigid motion itself carries no Newtonian
-stress. The torque is therefore the torque of the member forces minus the torque of the same
-discrete Morris term evaluated on the body's rigid rotation (pair velocity v_i - v_j = Omega x (r_i - r_j)):
-exactly zero when body and fluid co-rotate rigidly (tested). This replaces the continuum
-estimate -2 mu V Omega (V = member volume) of the first version, which the discrete operator
-does not reproduce: its rigid co-rotation torque was 2 mu V* Omega with V* = 1.6 V under
-Adami's ghost (0.79 V with the ghost above) at a = 4 dx, and a free disk in shear spun 6 % slow.
-The force is the exact reaction of the pair forces on the fluid, so fluid + colloids conserve
-total linear momentum to round-off; angular momentum is not conserved by Morris viscosity
-(measured drift in ``validation_colloids``).
+Torque: the Morris viscous term is the Laplacian form mu lap(v) of the viscous force density,
+right for incompressible flow, but the wall traction it transmits is mu (n . grad) v, not the
+Newtonian mu (grad v + grad v^T) . n. The difference depends only on the surface velocity, so it
+vanishes for the velocity *relative to the body's rigid motion*, and the rigid motion itself
+carries no Newtonian stress. The torque is therefore the torque of the member forces minus the
+torque of the same discrete Morris term evaluated on the body's rigid rotation (pair velocity
+v_i - v_j = Omega x (r_i - r_j)): exactly zero when body and fluid co-rotate rigidly (tested).
+Angular momentum is not conserved by Morris viscosity (its drift is measured in
+``validation.colloids``).
 
 Pressure closure (``Static.pressure_closure``, off by default; the roller scenes' option): a
 uniform pressure exerts no net force on a closed body, and the symmetric pair sum gives none
-either when the body's fluid neighbourhood is complete. Next to a wall (or another colloid) it
-is not: no fluid particle fits in the rest gap under a roller (0.096 a, below dx), so the
-pressure's share over the gap is missing and every unit of pressure pushes the sphere into the
-wall (-1.13 / -0.53 / -0.33 a^2 at 2 / 3 / 4 dx, measured on a held sphere). In the lone-roller
-scene the hydrostatic buoyancy then comes out 36-57 % of rho g V at 3 dx with the lid 5 a above
-the wall and 61-73 % with it at 3 a (the pressure at the roller grows with the depth; the range is
-two cells, 4 x 4 a and the 6 x 10 a pair cell), and any rise of the fluid's mean pressure during
-a run pushes the roller down further. The fluid's continuity density drifts up while the roller
-spins: in the lone-roller pair cell at w tau = 9 (3 dx, run with the closure) the mean fluid
-pressure goes from 2.5 (hydrostatic, scene units) to 189 after 10 periods (0.8 % of rho0 c0^2).
-At -0.53 a^2 per unit that is a push of -100 = -3.0 W, the size of the growing "downward SPH
-force" (-3.5 W in period 10) of the same run without the closure (validation_rollers docstring). With the
-closure, each body's force and torque leave out the pair sum evaluated with one pressure p_ref
-for all its pairs, p_ref = the mean extrapolated pressure of its members that have fluid
+either when the body's fluid neighbourhood is complete. Next to a wall it is not: no fluid
+particle fits in the rest gap under a roller (~0.1 a, below dx), the pressure's share over the
+gap is missing, and every unit of fluid pressure pushes the sphere into the wall (so the
+buoyancy depends on the depth, and any drift of the mean pressure pushes the roller down). With
+the closure, each body's force and torque leave out the pair sum evaluated with one pressure
+p_ref for all its pairs, p_ref = the mean extrapolated pressure of its members that have fluid
 neighbours (the shell mean of a linear field is its centre value); the fluid's own forces are
-unchanged. A uniform pressure then gives no force (1e-7 of it), and the buoyancy no longer
-depends on the depth (85-87 % of rho g V at 3 dx; 69 % at 2 dx, 90 % at 4 dx; what is left is
-the gap's share of the hydrostatic gradient; benchmarks/roller_pressure_closure.py). The momentum it leaves out goes, physically, to
-the wall through the gap fluid; fluid + colloids then conserve momentum only up to it.
-The drift of the mean pressure itself is removed at its source by ``Static.conserve_volume``
-(``fluid.conserve_volume``: the roller scenes are closed by the wall and the lid, so the fluid's SPH
-volume sum m / rho must not change); the two options are independent.
+unchanged. A uniform pressure then gives no force, and the buoyancy no longer depends on the
+depth (``benchmarks/roller_pressure_closure.py`` measures it). The momentum it leaves out goes,
+physically, to the wall through the gap fluid; fluid + colloids then conserve momentum only up
+to it. A drift of the mean pressure itself is removed at its source by ``Static.conserve_volume``
+(``fluid.conserve_volume``); the two options are independent.
 """
 
 from __future__ import annotations
@@ -105,7 +90,7 @@ import numpy as np
 from jaxsph.colloids import contact, magnetics
 
 from jaxsph.sph import neighbors
-from jaxsph.errors import ConfigError
+from jaxsph.errors import ConfigError, UnstableRunError
 from jaxsph.sph.boundaries import wall_extrapolation
 from jaxsph.sph.fluid import (ETA2_FACTOR, conserve_volume, gather, momentum_rate, pair_geometry, restrict,
                           shifting_displacement, tait_pressure)
@@ -502,13 +487,11 @@ class CoupledSimulator:
             out, nb, rec = self._chunk(start, nbrs, self.params, self.ext, self.dt, n_steps)
             if not bool(nb.did_buffer_overflow):
                 if not bool(jnp.all(jnp.isfinite(out.sim.particles.v))):
-                    from jaxsph.errors import UnstableRunError
                     raise UnstableRunError(f"coupled run went non-finite in the chunk starting at "
                                            f"step {int(cs.sim.step)}", int(cs.sim.step))
                 return out, nb, rec
             self.extra_capacity = neighbors.grown_extra_capacity(nbrs.idx.shape[1], self.extra_capacity)
             nbrs = self.allocate(cs)
-        from jaxsph.errors import UnstableRunError
         raise UnstableRunError("neighbour list still overflows after reallocations", int(cs.sim.step))
 
 

@@ -1,49 +1,33 @@
 """3D roller scenes of the full model: magnetic spheres on a flat no-slip bottom wall, driven
-by a vertical AC field B0 sin(2 pi f t) z (driven by ``rigid.CoupledSimulator``; see
-``jaxsph.validation.rollers`` and ``benchmarks/bench_colloids.py``).
+by a vertical AC field B0 sin(2 pi f t) z (run by ``rigid.CoupledSimulator``; validated in
+``jaxsph.validation.rollers``).
 
 Geometry: fluid between Adami no-slip walls at z = 0 (bottom) and z = H (lid), periodic in
 x and y; gravity -g z on fluid and colloids (buoyancy comes from the fluid pressure; the
 fluid density starts hydrostatic through the Tait equation). The colloids touch the bottom
 through the ``contact`` normal force f_c (a/s)^25, f_c = contact_ratio x the buoyant
 weight W, so they rest at s_eq = a contact_ratio^(1/25) (1.096 a for the default 10), plus
-the hydrodynamics of the unresolved gap (``contact``; no friction): by default the leading-log
-lubrication of the whole inner (gap) region, film up to h_res = a (``wall_rolling`` measures it:
-force-free rolling within 2 % of the exact Stokes value at the rest gap); h_res = dx was the
-first version; lubrication='stokes' is the exact-resistance-difference alternative.
-
-``wall_rolling``: a sphere held at a fixed gap, spun at a prescribed Omega and free along the
-wall (or held / translated), for ``validation_rollers.wall_rolling``.
+the hydrodynamics of the unresolved gap (``contact``): by default the leading-log lubrication
+film up to h_res = a; lubrication='stokes' is the exact-resistance-difference alternative.
 
 Nondimensional units: radius a = 1, fluid density rho0 = 1, kinematic viscosity nu = 1
 (mu = 1), B0 = 1 (the moment m then carries the torque scale; mu0 enters only the
 dipole-dipole and steric terms, in SI value).
 
-Choosing the drive so that a lone roller *rolls* (``single_roller``)
--------------------------------------------------------------------
-A lone moment in a uniaxial AC field is a damped parametric pendulum (``reduced`` module,
-'Known limits'): it turns over once per period only for Lambda = m B0 / (I w^2) <~ 4 and
-w tau = I w / alpha_r ~ 0.75-3, tau the inertial time; otherwise it rocks. With the bulk
-rotational drag alpha_r = 8 pi mu a^3 and I = 2/5 M a^2, M = rho_c 4/3 pi a^3:
+Drive of a lone roller (``drive_parameters``): a moment in a uniaxial AC field is a damped
+parametric pendulum; it turns over once per period only for Lambda = m B0 / (I w^2) <~ 4 and
+w tau ~ 0.75-3 (nominal, bulk drag), otherwise it rocks. With the bulk rotational drag
+alpha_r = 8 pi mu a^3, I = 2/5 M a^2 and M = rho_c 4/3 pi a^3:
 
     tau = I / alpha_r = rho_c a^2 / (15 mu),    w = omega_tau / tau,    m = Lambda I w^2 / B0.
 
-Defaults: rho_c / rho0 = 8.9 (nickel in water), Lambda = 2, omega_tau = 3 (nominal, bulk
-drag): tau = 0.593, w = 5.06 (f = 0.805, period 1.24), m = 762 with B0 = 1; rotational
-Reynolds number w a^2 / nu = 45 / 8.9 = 5.1 (the paper's 60 um spheres at 40 Hz in water:
-0.9). Near-wall drag and the lubrication film (``contact``) raise alpha_r over
-8 pi mu a^3, so the effective w tau is lower than the nominal one. Measured (a = 3 dx,
-6 x 5 x 3 a box, 3 periods, float32): nominal w tau = 2 turned 1.04 times per period with a
-frictionless contact but only rocked (0.04 turns/period) once the first-version film
-(h_res = dx) was on; w tau = 3 and 4 turn over 1.04 and 1.01 times per period (with the
-default film over the whole gap region, h_res = a: ``validation_rollers``). The paper's
-20-60 Hz are w tau = 0.27-0.81 for its a = 60 um nickel spheres in water (tau = 2.14 ms,
-Re 0.45-1.36) at Lambda ~ 137 (40 Hz, 50 Oe): outside the window where this scene's lone
-roller turns over; w tau = 3 and 4 correspond to 224 and 298 Hz for that sphere. The moment starts tilted by
-``tilt`` from z in the vertical plane at azimuth ``heading`` (30 deg, off the lattice
-axes), so the roller should roll along +-(cos heading, sin heading).
-
-c0 = c_ratio x w a (10 by default: Mach 0.1 at the nominal surface speed) unless given.
+Defaults: rho_c / rho0 = 8.9 (nickel in water), Lambda = 2, omega_tau = 3: tau = 0.593,
+w = 5.06 (f = 0.805), m = 762, rotational Reynolds number w a^2 / nu = 5.1. The near-wall drag
+and the gap film raise alpha_r, so the effective w tau is below the nominal one. For the
+paper's 60 um nickel spheres in water (tau = 2.14 ms) w tau = 3 is 224 Hz; its 20-60 Hz are
+w tau = 0.27-0.81. The moment starts tilted by ``tilt`` from z towards azimuth ``heading``,
+so the roller should roll along +-(cos heading, sin heading). c0 = c_ratio x w a (10 by
+default: Mach 0.1 at the surface speed) unless given.
 """
 
 from __future__ import annotations
@@ -55,9 +39,10 @@ import numpy as np
 
 from jaxsph.colloids import contact, rigid
 from jaxsph.errors import ConfigError
+from jaxsph.units import MU0
 from jaxsph.sph.kernels import get_kernel
-from jaxsph.scenes.fluid_cases import H_OVER_DX, _common, _flag, _int_at_least, _nonneg, _positive, lattice
-from jaxsph.sph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
+from jaxsph.scenes.fluid_cases import H_OVER_DX, _choice, _common, _flag, _int_at_least, _nonneg, _positive, lattice
+from jaxsph.sph.state import COLLOID, FLUID, WALL, Scene, Static, make_params, make_particles, make_state
 
 
 class RollerDrive(dict):
@@ -130,8 +115,6 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
                     periodic=periodic, kernel=kernel, dx=dx, cutoff=cutoff, name=name,
                     pressure_closure=pressure_closure, conserve_volume=conserve_volume)
     if not with_colloids:
-        from jaxsph.sph.state import Scene
-
         return Scene(make_state(P), params, static)
     weight = (density_ratio - 1.0) * rho0 * 4.0 / 3.0 * math.pi * radius**3 * g
     model, h_res_m = _wall_model(lubrication, h_res, dx, radius)
@@ -153,8 +136,6 @@ def _wall_model(lubrication, h_res, dx, a):
     """(model name, h_res [m]) of a roller scene: lubrication False/'off', True/'film' or 'stokes'
     (``contact.LUBRICATION_MODELS``); h_res in units of a, 0 = the model's default (film: dx;
     stokes: ``contact.STOKES_H_RES`` a; film: ``contact.FILM_H_RES`` a)."""
-    from jaxsph.scenes.fluid_cases import _choice
-
     model = {False: "off", True: "film"}[lubrication] if isinstance(lubrication, bool) else lubrication
     _choice("lubrication", model, list(contact.LUBRICATION_MODELS))
     _nonneg("h_res", h_res)
@@ -183,31 +164,20 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
     degrees from z towards the horizontal direction ``heading`` (degrees from x).
-    lubrication, h_res: the unresolved-gap model of ``jaxsph.colloids.contact`` ('film' by default: the leading-log
-    inner region up to h_res = a; 'stokes'; 'off' (or False)); h_res in units of a (h_res = 1/n_radius
-    is the first version's film up to dx). wall_friction: zeta of the optional contact friction with the
-    substrate (``contact`` docstring, 3.; 0 = off, the default), load factor 1 at the rest height;
-    ``contact.friction_for_slip`` gives the zeta of a wanted quasi-steady slip. friction_load_max:
-    the largest load factor of that friction (None = it follows the contact load; 1 = never above
-    its value at the rest load, ``contact`` docstring, 3.). pressure_closure: drop the roller's
-    response to the uniform part of the fluid pressure (``rigid`` docstring, "Pressure closure": no
-    fluid fits in the gap under the sphere, so without it a pressure offset pushes the roller into the
-    wall and the hydrostatic buoyancy comes out 36-57 % of rho g V at 3 dx with the lid at 5 a; with
-    it 85-87 %, whatever the depth). conserve_volume: hold the fluid's SPH volume sum m / rho fixed
-    each step (``fluid.conserve_volume``; the box is closed by the wall and the lid): without it the
-    continuity density of the fluid drifts up while the roller spins and the mean pressure with it
-    (2.5 -> 189 in 10 periods at w tau = 9, 3 dx). background_pressure: a constant pressure added to
-    the Tait pressure (``Params.p_background``), in units of rho0 c0^2 (>= 0; 0 by default). With the
-    volume held, the mean pressure no longer drifts up, and this states the level the drift had reached
-    (0.0065 = 0.65 % is inside the 0.4-0.8 % the drifting runs went through; ``validation_rollers``).
-    pair: the cell is doubled along y (box_y -> 2 box_y) and holds a second roller at (x, y) +
-    (0, box_y), its moment turned by 180 deg about z (the whole cell is symmetric under that
-    rotation about its centre), which rolls the opposite way: the pair pushes no net momentum into
-    the fluid, so the periodic cell has no belt flow (a lone roller with contact friction dragged
-    the cell's fluid to 0.16 w a in 5 periods; the pair leaves 5e-4 w a). With two colloids the
-    dipole, steric and dipole-torque terms of ``rigid.external_forces`` are on; the field of one at
-    the other, box_y apart, is ~1e-6 of the drive field in these units (2e-6 at w tau = 4),
-    negligible. Roller 0 is the first of the pair."""
+
+    lubrication, h_res: the unresolved-gap model of ``contact`` ('film' by default, up to
+    h_res = a; 'stokes'; 'off' or False); h_res in units of a (0: the model's default).
+    wall_friction: zeta of the optional contact friction (``contact``, 3.; 0 = off), load
+    factor 1 at the rest height (``contact.friction_for_slip`` gives a first guess for a wanted
+    slip); friction_load_max: the cap of its load factor (None = no cap).
+    pressure_closure: drop the roller's response to the uniform part of the fluid pressure
+    (``rigid``, "Pressure closure"). conserve_volume: hold the fluid's SPH volume sum m / rho
+    fixed each step (``fluid.conserve_volume``; the box is closed by wall and lid).
+    background_pressure: constant added to the Tait pressure, in units of rho0 c0^2 (>= 0).
+    pair: double the cell along y and add a second roller at (x, y + box_y) with its moment
+    turned by 180 deg about z; it rolls the opposite way, so the cell carries no net momentum
+    (no belt flow through the periodic images). Roller 0 is the first of the pair; their mutual
+    dipole field is negligible at that distance."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(box_x=box_x, box_y=box_y, box_z=box_z, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau,
             b0=b0, g=g, contact_ratio=contact_ratio, c_ratio=c_ratio, nu=nu)
@@ -250,27 +220,17 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
     40,768 lattice sites, 220 colloids of radius a = 1.5 dx (19 members each) on a square
-    grid (spacing ~2.5 a) with random moment tilts.
+    grid (spacing ~2.5 a) with random moment tilts (``seed``).
 
-    The magnetics use the SI mu0, so in these units m and B0 are split to keep both the
-    single-roller drive m B0 = Lambda I w^2 and the paper's ratio of dipole to field energy,
-    dipole_ratio = mu0 m / (4 pi d^3 B0) (2e-5 emu, d = 120 um, 50 Oe: 0.23); the steric
-    scale mu0 m^2/(16 pi d^3) is then ~20 (vs M (w a)^2 ~ 420). with_colloids=False gives
-    the fluid-only scene of the same lattice (a ``state.Scene``) for the cost comparison.
-    wall_friction: zeta of the optional contact friction with the substrate (``contact``, 3.; 0 = off);
-    friction_load_max: its largest load factor; pressure_closure, conserve_volume, background_pressure
-    (units of rho0 c0^2): as ``single_roller``.
-    lid_contact: the lid (the top of the n_height-layer slab, 4.67 a above the wall by default)
-    pushes colloids back with the wall's contact law (``contact.Wall.z_top``). On by default: in
-    the first run without it (Wendland kernel, 2026-12-20) rollers climbed onto their neighbours
-    (the head-to-tail attraction of two aligned moments at contact is 7.1x the buoyant weight), 18 of 220
-    were above 1.5 a after 5.5 periods, stacks reached the lid by period 4 and one roller passed
-    through the top wall particles to 6.5 a, where the neighbour list overflowed.
-    The colloid pair forces (dipole, steric) use the minimum image across the periodic sides
-    (``rigid.External.period``): without it two rollers on either side of the boundary did not
-    see each other, overlapped, and when one wrapped the steric force jumped to 4e9 (step 3455
-    of the second run, NaN at the next).
-    """
+    m and B0 are split so that the single-roller drive m B0 = Lambda I w^2 holds and the ratio
+    of dipole to field energy is the paper's, dipole_ratio = mu0 m / (4 pi d^3 B0) (2e-5 emu,
+    d = 120 um, 50 Oe: 0.23). with_colloids=False gives the fluid-only scene of the same
+    lattice (a ``state.Scene``). wall_friction, friction_load_max, pressure_closure,
+    conserve_volume, background_pressure: as ``single_roller``. lid_contact: the lid (the top
+    of the slab, 4.67 a above the wall by default) pushes colloids back with the wall's contact
+    law (``contact.Wall.z_top``), so that rollers stacked by the head-to-tail attraction cannot
+    pass through the top wall. The colloid pair forces use the minimum image across the
+    periodic sides (``rigid.External.period``)."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(radius_dx=radius_dx, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, g=g,
             contact_ratio=contact_ratio, c_ratio=c_ratio, nu=nu, dipole_ratio=dipole_ratio)
@@ -284,8 +244,6 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     if 2 * a + 0.1 > n_height * dx:
         raise ConfigError(f"scene.n_height = {n_height}: the slab must be taller than a diameter")
     drv = drive_parameters(density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, b0=1.0, rho0=rho0, nu=nu)
-    from jaxsph.units import MU0
-
     torque = drv["moment"]  # m B0 with B0 = 1
     m_over_b = dipole_ratio * 4 * math.pi * (2 * a) ** 3 / MU0
     moment, b0 = math.sqrt(torque * m_over_b), math.sqrt(torque / m_over_b)
@@ -321,25 +279,16 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
     fixed gap ``gap`` (delta / a: centre at a (1 + gap) above the bottom wall plane) of a
     periodic box of box_x x box_y radii with a no-slip lid at box_z radii.
 
-    drive: 'spin' -- spun at the prescribed Omega = omega y, free to translate along x and y
-    (height held): the force-free rolling speed U / (Omega a) is the measurement;
-    'spin_held' -- spun at omega y with the translation held (measures the coupling force and
-    the rotational torque); 'translate' -- translating at the prescribed U = omega a x without
-    spin (translational drag and the coupling torque). omega [1/s]: the rotational Reynolds
-    number is omega a^2 / nu. lubrication: the unresolved-gap model of ``contact``
-    ('off', 'film' = leading-log film up to h_res, 'stokes' = exact Stokes resistance difference
-    between the gap and h_res); h_res in units of a (0: film ``contact.FILM_H_RES`` a = a,
-    stokes ``contact.STOKES_H_RES`` a).
-    shift: lateral offset of the centre from the box centre along x and y, in dx (the lattice phase
-    of the member set: 0 puts the centre on a cell corner, 0.5 on a lattice point).
-    pair: two spheres at x = box_x/4 and 3 box_x/4 driven in opposite senses (a mirror pair), so that
-    the periodic row exerts no net torque / force on the fluid. With one sphere per periodic cell the
-    row of spinning spheres drags the fluid between the two walls like a belt (the walls must
-    balance the torque density T / (box_x box_y)), which moves the sphere by more than the slip
-    being measured. wall_friction: zeta of the contact friction (``contact`` docstring, 3.), load factor 1
-    at the held height. c0 = c_ratio omega a."""
-    from jaxsph.scenes.fluid_cases import _choice
-
+    drive: 'spin' -- spun at Omega = omega y, free to translate along x and y (height held):
+    the force-free rolling speed U / (Omega a) is the measurement; 'spin_held' -- spun with the
+    translation held (coupling force and torque); 'translate' -- translating at U = omega a x
+    without spin (drag and coupling torque). omega [1/s]: Re = omega a^2 / nu. lubrication,
+    h_res: the gap model of ``contact`` as in ``single_roller`` (0: ``contact.FILM_H_RES`` /
+    ``contact.STOKES_H_RES``). shift: offset of the centre along x and y in dx (lattice phase:
+    0 puts it on a cell corner, 0.5 on a lattice point). pair: two spheres at x = box_x/4 and
+    3 box_x/4 driven in opposite senses, so the periodic row drives no net belt flow between
+    the walls. wall_friction: zeta of the contact friction, load factor 1 at the held height.
+    c0 = c_ratio omega a."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(gap=gap, omega=omega, box_x=box_x, box_y=box_y, box_z=box_z, c_ratio=c_ratio, nu=nu)
     _nonneg("h_factor", h_factor)
