@@ -199,15 +199,21 @@ def test_spinner_contacts_hold_at_150_hz():
 
 
 def test_spinner_field_matrix_matches_the_pair_sum(x64):
-    """The in-plane dipole-field matrix the spinner sub-steps apply equals magnetics.dipole_fields."""
+    """The pair pass the spinner step uses (moments u = (cos phi, sin phi, 0)): its in-plane field
+    matrix equals magnetics.dipole_fields and its forces magnetics' dipole + steric + confinement
+    forces of the 2D moments."""
     rng = np.random.default_rng(4)
-    s0, p, _ = R.spinners_scene(12, seed=4)
+    s0, p, st = R.spinners_scene(12, seed=4, kappa=1e-6)
     phi = jnp.asarray(rng.uniform(0, 2 * np.pi, 12))
     u = jnp.stack([jnp.cos(phi), jnp.sin(phi)], axis=-1)
-    t_xy, _ = R._dipole_field_matrices(R._roller_pairs(s0.r), p)
-    b = (t_xy @ u.reshape(-1)).reshape(-1, 2)
+    pp = R.pair_pass(s0.r, jnp.concatenate([u, jnp.zeros((12, 1))], axis=-1), p)
+    b = R.apply_field(pp.t_xy, pp.w_z, jnp.concatenate([u, jnp.zeros((12, 1))], axis=-1))
     from jaxsph.colloids import magnetics as mag
-    np.testing.assert_allclose(np.asarray(b), np.asarray(mag.dipole_fields(s0.r, p.moment * u)), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(b[:, :2]), np.asarray(mag.dipole_fields(s0.r, p.moment * u)), rtol=1e-12)
+    f_ref = (mag.dipole_forces(s0.r, p.moment * u) + mag.steric_forces(s0.r, p.moment, p.radius)
+             + mag.confinement_forces(s0.r, p.kappa))
+    f = R.spinner_forces(s0.r, phi, p, st)
+    np.testing.assert_allclose(np.asarray(f), np.asarray(f_ref), rtol=1e-11, atol=1e-12 * float(jnp.max(jnp.abs(f_ref))))
 
 
 def test_spinner_spin_does_not_depend_on_the_step():
@@ -451,12 +457,25 @@ def test_spinners_at_50_hz_and_wires_at_150_hz():
     (dict(kind="rollers", n=1, n_steps=10, dt=1e-4, steps_per_period=10), "exactly one"),
     (dict(kind="rollers", n=1, n_steps=10, dt=-1.0), "dt"),
     (dict(kind="rollers", n=1, n_steps=10, dt=1e-4, record_every=3), "record_every"),
-    (dict(kind="rollers", n=1, n_steps=10, dt=1e-4, noise_mode="vertical"), "noise_mode"),
-    (dict(kind="spinners", n=1, n_steps=10, dt=1e-4, noise_mode="heading"), "rollers option"),
 ])
 def test_bad_static_is_config_error(kw, match):
     with pytest.raises(ConfigError, match=match):
         R.ReducedStatic(**kw)
+
+
+def test_bad_terms_are_config_errors():
+    """Rollers terms on spinners, a term given twice, an unknown term and negative strengths are
+    one-line ConfigErrors."""
+    s0, p, st = R.spinners_scene(2, n_periods=1, steps_per_period=10)
+    with pytest.raises(ConfigError, match="rollers terms"):
+        R.simulate(s0, p._replace(terms=(R.heading_noise(1.0),)), st)
+    s0, p, st = R.rollers_scene(2, n_periods=1, steps_per_period=10, n_sub=1)
+    with pytest.raises(ConfigError, match="twice"):
+        R.simulate(s0, p._replace(terms=(R.heading_noise(1.0), R.heading_noise(2.0))), st)
+    with pytest.raises(ConfigError, match="not a reduced-model term"):
+        R.simulate(s0, p._replace(terms=(jnp.asarray(1.0),)), st)
+    with pytest.raises(ConfigError, match="strength"):
+        R.heading_noise(-1.0)
 
 
 @pytest.mark.parametrize("mode", ["heading", "isotropic"])
@@ -467,7 +486,9 @@ def test_heading_noise_turns_the_moment_about_the_wall_normal_only(x64, mode):
     d_r, n_periods = 4.0, 10
     s0, p, st = R.rollers_scene(n=400, f=40.0, h0_oe=0.0, moment_emu=1e-12, kappa=0.0, noise=d_r,
                                 disc_radius=0.05, n_periods=n_periods, steps_per_period=20, n_sub=2)
-    st = R.ReducedStatic(**{**st.__dict__, "noise_mode": mode})
+    if mode == "heading":  # the same D as a HeadingNoise term instead of the isotropic noise
+        p = p._replace(noise=jnp.zeros_like(p.noise), terms=(R.heading_noise(d_r, dtype=p.f.dtype),))
+        st = R.ReducedStatic(**{**st.__dict__, "rotational_noise": False})
     _, tr = R.simulate_jit(s0, p, st)
     u = np.concatenate([np.asarray(s0.u)[None], np.asarray(tr.u)])  # (K + 1, N, 3), one frame a period
     dz = np.abs(u[-1, :, 2] - u[0, :, 2]).max()
@@ -677,7 +698,7 @@ def test_uncoupled_heading_flock_keeps_the_lone_rollers_states(x64):
     n_periods = 160
     cfg = dataclasses.replace(sweep.load_config(toml), n=16, n_periods=n_periods, f=(40.0,), H0=(50.0,))
     s0, p, st = sweep.build_model(cfg, dtype=jnp.float64)
-    assert st.rotational_noise and st.heading_alignment and float(p.kappa) > 0  # the terms under test are on
+    assert {type(t) for t in p.terms} == {R.HeadingAlignment, R.HeadingNoise} and float(p.kappa) > 0  # the terms under test are on
     st = dataclasses.replace(st, record_every=st.steps_per_period, dipole_cutoff=1e-3 * float(p.radius))
     _, tr = R.simulate_jit(s0, p, st)
     c = np.asarray(tr.u[:, :, 2])
@@ -690,23 +711,22 @@ def test_uncoupled_heading_flock_keeps_the_lone_rollers_states(x64):
 def test_dipole_field_follows_the_moments_within_a_step(x64):
     """Two pinned rollers 2.5 a apart, no external field: their moments turn under each other's
     dipole field (pendulum rate sqrt(m B_dip/I) ~ 1.6e3 1/s). At the same sub-step h the
-    result must not depend on how many sub-steps make one outer step; with the field frozen
-    over the outer step (the old scheme) it does (dt = 1/(10 x 40 Hz) = 2.5 ms, ~4 rad of
-    pendulum phase per step)."""
+    result must not depend on how many sub-steps make one outer step (dt = 1/(10 x 40 Hz) =
+    2.5 ms, ~4 rad of pendulum phase per step), and the moments must turn (> 1e-2)."""
     s0, p, _ = R.rollers_scene(n=2, f=40.0, h0_oe=0.0, n_periods=1, kappa=0.0)
     p = p._replace(alpha_t=p.alpha_t * 1e9, alpha_s=p.alpha_s * 0.0)  # pinned centres: rotation only
     s0 = s0._replace(r=jnp.array([[0.0, 0.0], [150e-6, 0.0]]),
                      u=jnp.array([[math.sin(0.3), 0.0, math.cos(0.3)], [0.0, math.sin(1.0), math.cos(1.0)]]))
 
-    def final_u(spp, n_sub, frozen):
-        st = R.ReducedStatic(kind="rollers", n=2, n_steps=spp // 10, steps_per_period=spp, n_sub=n_sub,
-                             frozen_dipole_field=frozen)  # a tenth of a period, h = 1/(40 Hz x 1600)
+    def final_u(spp, n_sub):
+        st = R.ReducedStatic(kind="rollers", n=2, n_steps=spp // 10, steps_per_period=spp,
+                             n_sub=n_sub)  # a tenth of a period, h = 1/(40 Hz x 1600)
         fin, _ = R.simulate_jit(s0, p, st)
         return np.asarray(fin.u)
 
-    ref = final_u(1600, 1, False)
-    np.testing.assert_allclose(final_u(10, 160, False), ref, atol=1e-3)
-    assert np.abs(final_u(10, 160, True) - ref).max() > 1e-2
+    ref = final_u(1600, 1)
+    np.testing.assert_allclose(final_u(10, 160), ref, atol=1e-3)
+    assert np.abs(ref - np.asarray(s0.u)).max() > 1e-2
 
 
 def test_per_step_pair_pass_matches_magnetics(x64):
@@ -718,8 +738,8 @@ def test_per_step_pair_pass_matches_magnetics(x64):
 
     s0, p, st = R.rollers_scene(n=12, disc_radius=5e-4, seed=4, dtype=jnp.float64)
     pos3 = R.roller_positions3(s0.r, p.radius)
-    pairs = R._roller_pairs(s0.r)
-    b = jax.jit(lambda pr, q, u: R._apply_dipole_field(*R._dipole_field_matrices(pr, q), u))(pairs, p, s0.u)
+    pp = jax.jit(lambda r, u: R.pair_pass(r, u, p))(s0.r, s0.u)
+    b = jax.jit(R.apply_field)(pp.t_xy, pp.w_z, s0.u)
     np.testing.assert_allclose(b, jax.jit(mag.dipole_fields)(pos3, p.moment * s0.u), rtol=1e-12, atol=1e-18)
     f_ref = jax.jit(lambda r, u: mag.dipole_forces(R.roller_positions3(r, p.radius), p.moment * u)[:, :2]
                     + mag.steric_forces(r, p.moment, p.radius) + mag.confinement_forces(r, p.kappa))(s0.r, s0.u)
@@ -729,10 +749,13 @@ def test_per_step_pair_pass_matches_magnetics(x64):
     dt = 1.0 / (40 * 40.0)
     rhs = dt * f_ref
 
+    planes = (pp.k_xx, pp.k_xy, pp.k_yy)
+    k_blocks = jnp.stack([jnp.stack([pp.k_xx, pp.k_xy], -1), jnp.stack([pp.k_xy, pp.k_yy], -1)], -2)  # (N, N, 2, 2)
+
     def dense(alpha_t):
         q = p._replace(alpha_t=alpha_t)
         c = dt / alpha_t
-        blocks = c * R._pair_blocks(pairs, q)
+        blocks = c * k_blocks
         n = s0.r.shape[0]
         a = jnp.zeros((n, 2, n, 2))
         a = a - jnp.transpose(blocks, (0, 2, 1, 3))
@@ -741,7 +764,7 @@ def test_per_step_pair_pass_matches_magnetics(x64):
         x = jnp.linalg.solve(a.reshape(2 * n, 2 * n), (rhs / (alpha_t * q.radius)).reshape(-1))
         return jnp.sum(jnp.sin(1e4 * x.reshape(n, 2) * q.radius))
 
-    chol = lambda alpha_t: jnp.sum(jnp.sin(1e4 * R._implicit_displacement(pairs, p._replace(alpha_t=alpha_t), dt, rhs)))
+    chol = lambda alpha_t: jnp.sum(jnp.sin(1e4 * R.implicit_solve(planes, p._replace(alpha_t=alpha_t), dt, rhs)))
     vc, gc = jax.jit(jax.value_and_grad(chol))(p.alpha_t)
     vd, gd = jax.jit(jax.value_and_grad(dense))(p.alpha_t)
     assert float(vc) == pytest.approx(float(vd), rel=1e-12)

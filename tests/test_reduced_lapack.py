@@ -1,7 +1,7 @@
-"""The unbatched ("sequential") Cholesky of reduced._spd_solver (jaxsph.reduced.seq_linalg).
+"""The unbatched Cholesky of reduced.spd_solver (jaxsph.reduced.seq_linalg).
 
 With several CPU host devices jaxlib's batched LAPACK kernels hung the sharded sweeps (see
-reduced._spd_solve_mode); there the Cholesky factor and solve now stay unbatched under
+reduced.solve.unbatched_cholesky); there the Cholesky factor and solve stay unbatched under
 vmap. Checked here: values and (float64) gradients against LU solves, nested vmap and
 broadcast operands, and in subprocesses with two host devices that a sharded sweep runs, uses
 no batched LAPACK call, maps each device over its own shard only, and matches the one-device
@@ -21,7 +21,7 @@ import pytest
 
 from jaxsph import reduced as R
 from jaxsph.reduced import seq_linalg
-from jaxsph.errors import ConfigError
+from jaxsph.reduced import solve as RS
 
 
 def _spd(key, batch, n, dtype=jnp.float32):
@@ -48,32 +48,34 @@ def test_sequential_solve_values_nested_and_broadcast():
 
 
 def test_sequential_spd_solver_gradients_float64(x64, monkeypatch):
-    """vmap of grad through _spd_solver on the sequential path = grad through an LU solve."""
-    monkeypatch.setenv("JAXSPH_SPD_SOLVE", "sequential")
-    assert R._spd_solve_mode() == "sequential"
+    """vmap of grad through spd_solver on the unbatched path = grad through an LU solve."""
+    assert not RS.unbatched_cholesky()  # one CPU device: the batched kernels
+    monkeypatch.setattr(RS, "unbatched_cholesky", lambda: True)
     a = _spd(jax.random.PRNGKey(2), (3,), 16, jnp.float64)
     b = jax.random.normal(jax.random.PRNGKey(3), (3, 16), jnp.float64)
 
     def loss(solver):
         return lambda m, v: jnp.sum(jnp.sin(3.0 * solver(m, v)))
 
-    ours = jax.jit(jax.vmap(jax.grad(loss(lambda m, v: R._spd_solver(m, name=R.IMPLICIT_FACTOR)(v)), (0, 1))))(a, b)
+    ours_fn = jax.jit(jax.vmap(jax.grad(loss(lambda m, v: R.spd_solver(m, name=R.IMPLICIT_FACTOR)(v)), (0, 1))))
+    hlo = ours_fn.lower(a, b).compile().as_text()
+    calls = [ln for ln in hlo.splitlines() if "lapack_" in ln and "custom-call(" in ln]
+    assert calls and all("f64[3," not in ln.split("custom-call(")[0] for ln in calls), calls  # unbatched
+    ours = ours_fn(a, b)
     ref = jax.vmap(jax.grad(loss(jnp.linalg.solve), (0, 1)))(a, b)
     for g, r in zip(ours, ref):
         np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
-    monkeypatch.setenv("JAXSPH_SPD_SOLVE", "lu")
-    with pytest.raises(ConfigError, match="JAXSPH_SPD_SOLVE"):
-        R._spd_solve_mode()
 
 
 _SHARDED = """
 import json, jax, jax.numpy as jnp, numpy as np
 from jaxsph import reduced as R, sweep as S
+from jaxsph.reduced import solve as RS
 cfg = S.SweepConfig(n=32, steps_per_period=40, n_sub=10, n_periods=3, window_periods=1,
                     f=(10.0, 25.0, 40.0, 60.0), H0=(25.0, 50.0))
 s0, base, st = S.build_model(cfg)
 m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=1)
-out = dict(devices=jax.device_count(), mode=R._spd_solve_mode(),
+out = dict(devices=jax.device_count(), unbatched=RS.unbatched_cholesky(),
            **{k: np.asarray(v).tolist() for k, v in m.items()})
 if jax.device_count() > 1:
     # each device factors its own 4 matrices one by one: no batched LAPACK call, a loop of 4
@@ -82,7 +84,7 @@ if jax.device_count() > 1:
     k = jax.random.normal(jax.random.PRNGKey(0), (8, 16, 16))
     a = jax.device_put(jnp.einsum("bij,bkj->bik", k, k) / 16 + jnp.eye(16), shard)
     b = jax.device_put(jax.random.normal(jax.random.PRNGKey(1), (8, 16)), shard)
-    loss = lambda m, v: jnp.sum(jnp.sin(R._spd_solver(m, name=R.IMPLICIT_FACTOR)(v)))
+    loss = lambda m, v: jnp.sum(jnp.sin(R.spd_solver(m, name=R.IMPLICIT_FACTOR)(v)))
     f = jax.jit(jax.vmap(jax.grad(loss, (0, 1))))
     hlo = f.lower(a, b).compile().as_text()
     calls = [ln.split("custom-call(")[0] for ln in hlo.splitlines() if "lapack_" in ln and "custom-call(" in ln]
@@ -101,7 +103,6 @@ print("RESULT " + json.dumps(out))
 
 def _run(devices):
     env = dict(os.environ, JAX_PLATFORMS="cpu", OPENBLAS_NUM_THREADS="1")
-    env.pop("JAXSPH_SPD_SOLVE", None)
     env["XLA_FLAGS"] = " ".join([f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
                                 + ([f"--xla_force_host_platform_device_count={devices}"] if devices > 1 else []))
     try:
@@ -115,16 +116,16 @@ def _run(devices):
 
 
 def test_two_device_sweep_sequential_cholesky_matches_one_device():
-    """Two host devices (default: sequential Cholesky) against one (batched Cholesky), to 1e-5.
-    With JAXSPH_SPD_SOLVE=batched the same 2-device sweep hung 2 / 2 times (killed at 60 s;
-    benchmarks/sweep_devices.py); the sequential one finished 10 / 10 (~3.5 s each)."""
+    """Two host devices (unbatched Cholesky) against one (batched Cholesky), to 1e-5. With the
+    batched kernels the same 2-device sweep hung 2 / 2 times (killed at 60 s); the unbatched one
+    finished 10 / 10 (~3.5 s each)."""
     two, one = _run(2), _run(1)
-    assert two["devices"] == 2 and two["mode"] == "sequential"
-    assert one["devices"] == 1 and one["mode"] is None
+    assert two["devices"] == 2 and two["unbatched"] is True
+    assert one["devices"] == 1 and one["unbatched"] is False
     assert two["lapack_results"] and all("f32[8," not in c and "f32[4," not in c for c in two["lapack_results"])
     assert two["loops_local"]
     assert two["grad_err"] < 1e-5
-    metrics = [k for k in one if k not in ("devices", "mode")]
+    metrics = [k for k in one if k not in ("devices", "unbatched")]
     assert "phi_R" in metrics and "speed" in metrics
     for k in metrics:
         np.testing.assert_allclose(two[k], one[k], rtol=1e-5, atol=1e-9, err_msg=k)

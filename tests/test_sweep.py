@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from jaxsph import cli
+from jaxsph import reduced as R
 from jaxsph import sweep as S
 
 SMALL = """
@@ -41,15 +42,15 @@ def small_cfg(tmp_path):
 
 def test_cli_writes_outputs_and_compiles_once(small_cfg, tmp_path, capsys):
     out = tmp_path / "out"
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
+    S.clear_runner_cache()
+    before = S.trace_count()
     argv = ["sweep", str(small_cfg), "--grid", "f=10,20,30,40", "--grid", "H0=10,25,50,75", "--out", str(out),
             "--batch-size", "6"]
     assert cli.main(argv) == 0
     # a 4x4 grid: 16 points in batches of 6 (last one padded): one trace for all three batches
-    assert S.TRACE_COUNT["batch"] - before == 1
+    assert S.trace_count() - before == 1
     assert cli.main(argv) == 0  # second call: cached, no retrace
-    assert S.TRACE_COUNT["batch"] - before == 1
+    assert S.trace_count() - before == 1
     with h5py.File(out / "sweep.h5") as fh:
         assert fh["phi_R"].shape == (4, 4)
         np.testing.assert_allclose(fh["f"][:], [10, 20, 30, 40])
@@ -74,8 +75,9 @@ def test_batched_equals_unbatched(small_cfg):
     ("[params]\nradius = '60 parsec'\n", "params.radius"),
     ("[params]\nfoo = 1\n", "params.foo"),
     ("[params]\ninertia_factor = 0\n", "params.inertia_factor"),
-    ("[params]\nhydro = -1\n", "params.hydro"),
-    ("[model]\nkind = 'spinners'\n[params]\nhydro = 1\n", "params.hydro"),
+    ("[params]\nhydro = 1\n", "params.hydro"),  # removed options are unknown keys
+    ("[params]\nfriction = 1\n", "params.friction"),
+    ("[params]\nfriction_mode = 'full'\n", "params.friction_mode"),
     ("[params]\nnoise_mode = 'vertical'\n", "params.noise_mode"),
     ("[model]\nkind = 'spinners'\n[params]\nnoise_mode = 'heading'\n", "params.noise_mode"),
     ("[bogus]\n", "bogus"),
@@ -119,16 +121,6 @@ def test_inertia_factor_scales_the_moment_of_inertia(small_cfg, tmp_path):
     np.testing.assert_allclose(float(eff.alpha_r) / float(base.alpha_r), 20.0, rtol=1e-6)
 
 
-def test_hydro_switches_on_the_wall_rotlet_coupling(small_cfg, tmp_path):
-    """[params] hydro > 0 sets params.hydro and static.hydrodynamics (default: off, hydro = 0)."""
-    _, base, st = S.build_model(S.load_config(small_cfg))
-    assert not st.hydrodynamics and float(base.hydro) == 0.0
-    p = tmp_path / "hydro.toml"
-    p.write_text(SMALL.replace('disc_radius = "0.6 mm"', 'disc_radius = "0.6 mm"\nhydro = 2.0'))
-    _, hp, hst = S.build_model(S.load_config(p))
-    assert hst.hydrodynamics and float(hp.hydro) == 2.0
-
-
 def test_spinner_sweeps_default_to_the_spinners_resolution(tmp_path):
     """Without time.steps_per_period a spinner sweep takes spinners_scene's default (320), rollers 40."""
     body = SMALL.replace("steps_per_period = 10\n", "")
@@ -166,7 +158,7 @@ def test_sharded_over_two_host_devices(small_cfg):
         assert len(x.addressable_shards) == 2 and x.addressable_shards[0].data.shape == (2,)
         for k in one:
             np.testing.assert_allclose(one[k], two[k], rtol=1e-5, atol=1e-9)
-        print("OK", S.TRACE_COUNT["batch"])
+        print("OK", S.trace_count())
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
@@ -193,15 +185,15 @@ def test_rollers_phase_order_heading_4x4():
     import dataclasses
 
     cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml"))
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
+    S.clear_runner_cache()
+    before = S.trace_count()
     runs = []
     for seed in (0, 1):
         s0, base, st = S.build_model(dataclasses.replace(cfg, seed=seed))
-        assert st.heading_alignment and cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
+        assert any(isinstance(t, R.HeadingAlignment) for t in base.terms) and cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
         n_window = cfg.window_periods * cfg.steps_per_period // st.every
         runs.append(S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window))  # as the CLI: one batch
-    assert S.TRACE_COUNT["batch"] - before == 1  # both seeds, one compilation
+    assert S.trace_count() - before == 1  # both seeds, one compilation
     m = {k: np.mean([r[k] for r in runs], axis=0) for k in runs[0]}
     phi, flock, speed = m["phi_R"][:, 1], m["flock_order"][:, 1], m["speed"][:, 1]
     gas = phi[0] < 0.15 and speed[0] > 0.2e-3 and flock[0] < 0.3
@@ -226,81 +218,16 @@ def test_rollers_phase_order_4x4():
     """Gas at low f (|phi_R| < 0.15 at 10 Hz), collective rotation at high f (|phi_R| > 0.3
     at 40-60 Hz for H0 = 50 Oe): the paper's order, Table II defaults, N = 64, 100 periods.
     Moving the lone-roller threshold into the grid with effective I and alpha_r does not fix
-    it either (test_rollers_phase_order_effective_4x4): the reduced model has no mechanism
-    that turns a roller's heading toward the tangential direction in the trap."""
+    it either (experiments/reduced/test_phase_order_effective.py): without the heading
+    alignment term nothing turns a roller's heading toward the tangential direction in the trap."""
     cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers.toml"))
     import dataclasses
     cfg = dataclasses.replace(cfg, n_periods=100, window_periods=30)
     s0, base, st = S.build_model(cfg)
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
+    S.clear_runner_cache()
+    before = S.trace_count()
     m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=30, batch_size=8)
-    assert S.TRACE_COUNT["batch"] - before == 1
+    assert S.trace_count() - before == 1
     phi = m["phi_R"]  # (f = 10, 20, 40, 60) x (H0 = 10, 25, 50, 75)
     assert np.all(phi[0] < 0.15)
     assert phi[2:, 2].max() > 0.3
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "no vortex at high frequency even with effective inertia and rotational drag "
-    "(calibrate/sweep_rollers_phases.toml: I x 55, alpha_r x 20, Lambda(50 Oe) = 40, 6.4, 2.5, 1.1 at "
-    "10, 25, 40, 60 Hz). Measured (N = 64, 150 periods, last 50): |phi_R| at 50 Oe = 0.086, 0.085, "
-    "0.330, 0.105 (speed 0.57, 2.30, 1.40, 2.84 mm/s; polar 0.16, 0.13, 0.33, 0.18): gas, gas, "
-    "intermittent flocking, gas; max |phi_R| at 60 Hz over H0 = 30-75 Oe is 0.28. The model's "
-    "only heading-turning torque is the dipole torque: it binds colliding rollers into polar "
-    "doublets (flocks) but nothing turns a flock tangentially in the trap, so no vortex forms"))
-def test_rollers_phase_order_effective_4x4():
-    """The paper's order on the effective-parameter config, at the paper's 50 Oe: gas at 10 Hz
-    (|phi_R| < 0.1 with the rollers moving, speed > 0.2 mm/s), flocking at an intermediate
-    frequency (0.15 < |phi_R| < 0.5 and polar order > 0.2 at 25 or 40 Hz), and a vortex at 60 Hz
-    (|phi_R| > 0.6 at some H0 >= 50 Oe). All three are checked together, so the failure message
-    names which is missing. 4x4 grid compiled once, N = 64, 150 periods (~3 min on 2 cores)."""
-    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_phases.toml"))
-    s0, base, st = S.build_model(cfg)
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
-    n_window = cfg.window_periods * cfg.steps_per_period // st.every
-    m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)  # as the CLI: one batch
-    assert S.TRACE_COUNT["batch"] - before == 1
-    assert cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
-    phi, polar, speed = m["phi_R"], m["polar"], m["speed"]
-    gas = phi[0, 1] < 0.1 and speed[0, 1] > 0.2e-3
-    flock = any(0.15 < phi[i, 1] < 0.5 and polar[i, 1] > 0.2 for i in (1, 2))
-    vortex = phi[3, 1:].max() > 0.6
-    assert gas and flock and vortex, (f"gas {gas}, flocking {flock}, vortex {vortex}: |phi_R| = "
-                                      f"{np.array2string(phi, precision=3)}, polar = "
-                                      f"{np.array2string(polar, precision=3)}")
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "the wall-rotlet hydrodynamic coupling (hydro = 2, effective trap kappa = 2e-5 N/m, "
-    "calibrate/sweep_rollers_hydro.toml) raises |phi_R| at 40 Hz but gives no lasting vortex and no "
-    "gas -> flock -> vortex order. Measured (N = 64, 150 periods, last 50; rows f = 10, 25, 40, 60 Hz, "
-    "columns H0 = 30, 50, 60, 75 Oe): |phi_R| = [[1.00, 0.69, 0.48, 0.36], [1.00, 0.51, 0.41, 0.27], "
-    "[0.62, 0.61, 0.67, 0.47], [0.77, 0.18, 0.52, 0.18]], speed at 50 Oe 0.24, 0.30, 2.8, 5.5 mm/s "
-    "(the 1.00 entries are jammed clusters turning at ~1 um/s). Same config with hydro = 0: |phi_R| at "
-    "50 Oe = 0.95, 0.25, 0.18, 0.09. The 40 Hz values are time means over vortices that reverse their "
-    "sense every few tens of periods (20-period means swing between -0.7 and +0.7)"))
-def test_rollers_phase_order_hydro_4x4():
-    """The acceptance of the issue at 50 Oe on the hydrodynamic config: gas at 10 Hz (|phi_R| < 0.1
-    with the rollers moving, speed > 0.2 mm/s), flocking at 25 or 40 Hz (0.1 < |phi_R| < 0.4, polar
-    order > 0.2), and a vortex (|phi_R| > 0.8) at a higher frequency than the flock. 4x4 grid
-    compiled once, N = 64, 150 periods (~1.5 min on 2 cores)."""
-    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_hydro.toml"))
-    s0, base, st = S.build_model(cfg)
-    assert st.hydrodynamics and float(base.hydro) == 2.0
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
-    n_window = cfg.window_periods * cfg.steps_per_period // st.every
-    m = S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)
-    assert S.TRACE_COUNT["batch"] - before == 1
-    assert cfg.f == (10.0, 25.0, 40.0, 60.0) and cfg.H0 == (30.0, 50.0, 60.0, 75.0)
-    phi, polar, speed = m["phi_R"][:, 1], m["polar"][:, 1], m["speed"][:, 1]
-    gas = phi[0] < 0.1 and speed[0] > 0.2e-3
-    flocks = [i for i in (1, 2) if 0.1 < phi[i] < 0.4 and polar[i] > 0.2]
-    vortex = bool(flocks) and any(phi[i] > 0.8 for i in range(flocks[0] + 1, 4))
-    assert gas and flocks and vortex, (f"gas {gas}, flocking at {[cfg.f[i] for i in flocks]} Hz, vortex {vortex}: "
-                                       f"|phi_R| = {np.array2string(m['phi_R'], precision=3)}, polar = "
-                                       f"{np.array2string(m['polar'], precision=3)}")

@@ -2,8 +2,8 @@
 
 Checks the Green's function against properties it must have whatever its closed form: zero on
 the wall, divergence-free, reciprocal (G_ij(x, y) = G_ji(y, x), Lorentz), the free Oseen tensor
-far above the wall and Blake's far field near it; the torque part against the reduced model's
-separately derived wall-rotlet closed form; and the rollers' flow on a turning ring.
+far above the wall and Blake's far field near it; the torque part against a separately derived
+closed form of the wall rotlet (Blake & Chwang 1974); and the rollers' flow on a turning ring.
 """
 
 import jax
@@ -11,7 +11,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsph import reduced as R
 from jaxsph.colloids import wall_flow as W
 
 A = 60e-6  # roller radius [m]
@@ -62,17 +61,26 @@ def test_free_space_limit_and_blake_far_field():
         assert abs(float(u[2])) < 0.02 * float(jnp.linalg.norm(pred))
 
 
-def test_torque_part_is_the_reduced_models_wall_rotlet():
-    """At another roller's centre height the torque's flow is reduced.roller_wall_flow's (Blake & Chwang)."""
+def _wall_rotlet_at_source_height(rho, omega, h):
+    """In-plane flow at height h of a rotlet of torque 8 pi mu a^3 Omega (a^3 = 1 here) at height
+    h above a no-slip wall, rho the in-plane offset from the source: 6 h rho (rho . (Omega x z))/R^5,
+    R^2 = rho^2 + 4 h^2 (the closed form of Blake's image system at the source height)."""
+    q = jnp.array([omega[1], -omega[0]])  # Omega x z, in-plane part
+    big2 = rho @ rho + 4.0 * h * h
+    return 6.0 * h * rho * (rho @ q) / big2**2.5
+
+
+def test_torque_part_is_the_closed_form_wall_rotlet():
+    """At another roller's centre height the torque's flow is the closed form of the wall rotlet."""
     rng = np.random.default_rng(5)
     for dist in (2.05, 4.0, 15.0):
         phi = rng.uniform(0, 2 * np.pi)
         om = jnp.asarray(rng.normal(size=3) * 100.0).at[2].set(0.0)
-        r = jnp.array([[0.0, 0.0], [dist * A * np.cos(phi), dist * A * np.sin(phi)]])
-        u_ref, _ = R.roller_wall_flow(r, jnp.stack([om, jnp.zeros(3)]), A)
-        x = jnp.array([r[1, 0], r[1, 1], A])
+        rho = jnp.array([dist * A * np.cos(phi), dist * A * np.sin(phi)])
+        u_ref = A**3 * _wall_rotlet_at_source_height(rho, om, A)
+        x = jnp.array([rho[0], rho[1], A])
         u = W.point_flow(x, jnp.array([0.0, 0.0, A]), jnp.zeros(3), A**3 * om)
-        np.testing.assert_allclose(u[:2], u_ref[1], rtol=1e-9)
+        np.testing.assert_allclose(u[:2], u_ref, rtol=1e-9)
 
 
 def test_roller_flow_is_the_sum_of_its_force_and_torque():
