@@ -16,7 +16,7 @@ PROV = {"git_commit": "abc1234", "jaxsph": "0.1.0", "jax": "0.4.x", "numpy": "2.
 
 def _write(d, name, **fields):
     res = {"case": name, "metric": "max |u - u_exact| / u_max", "error": 0.004, "tolerance": 0.01,
-           "passed": True, "reference": report.REFERENCES[name], "wall_s": 12.0, "provenance": PROV}
+           "passed": True, "reference_text": report.REFERENCES[name], "wall_s": 12.0, "provenance": PROV}
     res.update(fields)
     (d / f"{name}.json").write_text(json.dumps(res))
 
@@ -28,7 +28,8 @@ def test_every_case_has_a_reference():
 def test_report_from_json_files(tmp_path):
     _write(tmp_path, "couette", error=0.05, passed=False)
     _write(tmp_path, "poiseuille")
-    _write(tmp_path, "dipole_pair", provenance=dict(PROV, dtype="float64"), error=3e-7, tolerance=1e-6)
+    _write(tmp_path, "dipole_pair", provenance=dict(PROV, dtype="float64", date="2026-12-24 12:05 UTC"),
+           error=3e-7, tolerance=1e-6, reference=0.98)  # a case's own "reference" number is left alone
     report.write_report(str(tmp_path))
     text = (tmp_path / "report.md").read_text()
     assert "2 of 3 cases passed" in text
@@ -40,6 +41,8 @@ def test_report_from_json_files(tmp_path):
     # shared provenance listed once, the differing dtype per case
     assert "* git_commit: abc1234" in text and "* cpu: Test CPU" in text
     assert "| case | dtype |" in text and "| dipole_pair | float64 |" in text
+    assert "* date: 2026-12-24 12:00 UTC to 2026-12-24 12:05 UTC" in text
+    assert "closed-form dipole" in rows[3]
 
 
 def test_report_cli_regenerates_from_json_alone(tmp_path, capsys):
@@ -91,7 +94,7 @@ def test_run_all_path_with_one_fast_case(tmp_path):
     results = report.run_all(str(tmp_path), cases=["dipole_pair"])
     assert results[0]["passed"]
     saved = json.loads((tmp_path / "dipole_pair.json").read_text())
-    assert saved["case"] == "dipole_pair" and saved["passed"] and saved["reference"] == report.REFERENCES["dipole_pair"]
+    assert saved["case"] == "dipole_pair" and saved["passed"] and saved["reference_text"] == report.REFERENCES["dipole_pair"]
     prov = saved["provenance"]
     assert set(prov) >= {"git_commit", "jaxsph", "jax", "numpy", "cpu", "dtype", "date"}
     assert prov["dtype"] in ("float32", "float64") and prov["jaxsph"]

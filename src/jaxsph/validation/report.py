@@ -6,7 +6,7 @@ table made from those files alone.
     jaxsph validate --report DIR                # remakes DIR/report.md from DIR/*.json, runs nothing
 
 Each JSON file is the case's result dict (``case, metric, error, tolerance, passed`` and the
-case's own details) plus ``reference`` (what the case is checked against), ``wall_s`` and
+case's own details) plus ``reference_text`` (what the case is checked against), ``wall_s`` and
 ``provenance``: the git commit of the source (with ``-dirty`` when it had uncommitted changes),
 the jaxsph, jax and numpy versions, the CPU model, the float dtype and the date (UTC), all taken
 when the case ran. A case that raises is recorded as failed, with the exception in ``failure``.
@@ -97,7 +97,7 @@ def run_case(name: str, out_dir: str | None = None, *, quiet: bool = True, overr
     except Exception as exc:  # recorded, so that one broken case does not hide the others
         res = {"case": name, "metric": None, "error": None, "tolerance": None, "passed": False,
                "failure": f"{type(exc).__name__}: {exc}"}
-    res.setdefault("reference", REFERENCES.get(name))
+    res["reference_text"] = REFERENCES.get(name)
     res["wall_s"] = round(time.perf_counter() - t0, 2)
     if overrides:
         res["overrides"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items()}
@@ -210,17 +210,17 @@ def render(results: list[dict]) -> str:
     for r in results:
         passed = "yes" if r["passed"] else "**no**"
         metric = r["metric"] if not r.get("failure") else f"{r['metric'] or ''} (failed to run: {r['failure']})".strip()
-        lines.append(f"| {_cell(r['case'])} | {_cell(r.get('reference') or REFERENCES.get(r['case']))} | "
+        lines.append(f"| {_cell(r['case'])} | {_cell(r.get('reference_text') or REFERENCES.get(r['case']))} | "
                      f"{_cell(metric)} | {_num(r['error'])} | {_num(r['tolerance'])} | {passed} | "
                      f"{_num(r.get('wall_s'))} |")
     overridden = [r for r in results if r.get("overrides")]
     if overridden:
         lines += ["", "Not at the defaults: " + "; ".join(
             f"{r['case']} ({', '.join(f'{k}={v}' for k, v in r['overrides'].items())})" for r in overridden) + "."]
-    # provenance: the fields all cases share once, the others per case
+    # provenance: the fields all cases share once, the others per case; the dates as a span
     provs = [r.get("provenance") or {} for r in results]
     shared, varying = [], []
-    for key in PROVENANCE_FIELDS:
+    for key in PROVENANCE_FIELDS[:-1]:
         values = {json.dumps(p.get(key)) for p in provs}
         (shared if len(values) == 1 else varying).append(key)
     lines += ["", "## Provenance", ""]
@@ -228,6 +228,9 @@ def render(results: list[dict]) -> str:
         lines.append("No provenance recorded in the result files.")
     for key in shared:
         lines.append(f"* {key}: {_cell(provs[0].get(key) if provs else None)}")
+    dates = sorted(str(p["date"]) for p in provs if p.get("date"))
+    if dates:
+        lines.append(f"* date: {dates[0]}" + (f" to {dates[-1]}" if dates[-1] != dates[0] else ""))
     if varying:
         lines += ["", "| case | " + " | ".join(varying) + " |", "|---" * (len(varying) + 1) + "|"]
         for r, p in zip(results, provs):
