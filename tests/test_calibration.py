@@ -8,14 +8,18 @@ within 3 reported standard errors.
 """
 
 import textwrap
+from pathlib import Path
 
+import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxsph import calibration as C
-from jaxsph.analysis import piv
+from jaxsph import cli, reduced
+from jaxsph.analysis import observables, piv
+from jaxsph.scenes import roller_cases
 
 TRUTH = {"alpha_s": 0.3, "alpha_t": 1.131e-6, "alpha_r": 5.429e-15}
 CHEAP = "steps_per_period = 20\nn_sub = 5"  # coarser steps: gradient tests only
@@ -153,8 +157,6 @@ def test_weighted_residuals_exclude_nan_and_masked():
 
 
 def test_save_result_atomic(tmp_path, monkeypatch):
-    import h5py
-
     res = C.FitResult(names=["a"], values=np.array([1.0]), stderr=np.array([0.1]), cov=np.eye(1) * 0.01,
                       init=np.array([1.4]), loss_history=np.array([2.0, 1.0]), chi2_red=1.0,
                       n_data=3, sigma_given=True, method="lbfgs", converged=True, wall_s=1.0)
@@ -184,9 +186,6 @@ def test_loss_gradient_matches_central_differences(tmp_path, x64):
     calibration's windows. Tolerance 1e-3 relative per parameter; step 1e-6 in z. The loss
     includes the rotational-order target phi_R; its residual is checked against
     observables.rotational_order of the windows' trajectories."""
-    from jaxsph.analysis import observables
-    from jaxsph import reduced
-
     p = small_campaign(tmp_path, n=6, n_windows=2, dtype=jnp.float64, model_extra=CHEAP, phi_r_sigma=0.05)
     camp = C.load_campaign(p)
     prob = C.Problem(camp, dtype=jnp.float64)
@@ -267,8 +266,6 @@ def test_twin_experiment_adam_with_clipping(tmp_path):
 # ----------------------------------------------------------------------------- configs via the CLI
 
 def _cli(argv):
-    from jaxsph import cli
-
     try:
         return cli.main(argv)
     except ModuleNotFoundError as exc:  # another subcommand's module not written yet
@@ -365,8 +362,6 @@ def test_main_job_gradient_matches_central_differences(x64):
     (calibrate/rollers_vortex.toml: 32 rollers, 12 one-period windows, 40 steps x 10
     sub-steps per period): d loss/d z vs central differences, float64, at the start values,
     1e-3 relative per parameter."""
-    from pathlib import Path
-
     camp = C.load_campaign(Path(__file__).resolve().parents[1] / "calibrate" / "rollers_vortex.toml")
     prob = C.Problem(camp, dtype=jnp.float64)
     specs = camp.specs
@@ -385,8 +380,6 @@ TRACK_SIGMA = (0.01, 0.1)  # V [nu/a], Omega [nu/a^2]: ~2 % of their peak values
 
 
 def _track_intervals(periods=(1, 3), per_period=8, f=None):
-    from jaxsph.scenes import roller_cases
-
     f = f or roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=3.0, b0=1.0)["freq"]
     edges = np.arange(periods[0] * per_period, periods[1] * per_period + 1) / (per_period * f)
     return edges[:-1], edges[1:]
@@ -515,9 +508,6 @@ def test_full_model_campaign_runs_end_to_end(tmp_path, capsys):
     """jaxsph calibrate calibrate/roller_full_model.toml on the bundled full-model track: fits,
     writes its result, and the fitted slip equals the data's window-mean V / (Omega a) (the
     reduced lone roller has V = alpha_s a Omega exactly) to 3 %."""
-    import h5py
-    from pathlib import Path
-
     toml = Path(__file__).resolve().parents[1] / "calibrate" / "roller_full_model.toml"
     rc = _cli(["calibrate", str(toml), "--no-progress", "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out

@@ -1,15 +1,21 @@
 """jaxsph reproduce: one small figure end to end, name resolution, and honest refusals."""
 
+import dataclasses
 import json
 import math
 import os
 
+import jax
 import numpy as np
 import pytest
 
 from jaxsph import cli
+from jaxsph import reduced as R
 from jaxsph import reproduce as RP
+from jaxsph import sweep, units
 from jaxsph.errors import ConfigError
+from jaxsph.scenes import presets, roller_cases
+from jaxsph.validation import rollers as VR
 
 
 def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys):
@@ -23,8 +29,6 @@ def test_fig3_small_end_to_end_writes_report_plots_and_numbers(tmp_path, capsys)
     assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
     assert "![fig3](fig3_imbalance.png)" in report
     res = json.loads((out / "results.json").read_text())
-    import jax
-
     # the versions and the CPU that ran (chaotic runs differ in their digits between jax releases and CPUs)
     assert res["versions"]["jax"] == jax.__version__ and f"jax {jax.__version__}" in report
     assert res["versions"]["cpu"] and f"cpu {res['versions']['cpu']}" in report
@@ -57,10 +61,6 @@ def test_bad_names_exit_2(argv, word, capsys):
 def test_roller_resolution_picks_the_friction_fitted_there():
     """--roller-resolution 4 runs the full-model roller at 4 spacings per radius with zeta = 1.24
     (set there); the scale's own resolution keeps 0.94; everything else is FULL_ROLLER_SETTING."""
-    import dataclasses
-
-    from jaxsph.scenes import presets
-
     assert RP.FULL_ROLLER_SETTING == presets.FULL_ROLLER == presets.FullRollerSetting()
     base = RP.FULL_ROLLER_SETTING.kwargs()
     for n, zeta in ((3, 0.94), (4, 1.24)):
@@ -76,9 +76,6 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
     lanes box_y = 5 a apart, so straight tracks never come closer than 5 a (at the scene default
     heading 30 deg the periodic lanes pass 1.33 a apart); the paper scale leaves 5 of its 10
     periods out of the means."""
-    from jaxsph.validation import rollers as VR
-    from jaxsph.scenes import roller_cases
-
     sc = roller_cases.single_roller(n_radius=2, **RP.FULL_ROLLER_SETTING.kwargs())
     assert float(sc.ext.wall.friction_load_max) == 1.0 and sc.static.pressure_closure is True
     assert sc.static.conserve_volume is True  # the volume held, the background pressure stated instead
@@ -100,9 +97,6 @@ def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_ap
 def test_params_file_replaces_the_roller_parameters():
     """--params: the roller phases are built from the sweep config's [params] at the phase's
     (f, H0), one n_sub for all phases (one compilation), and the report line names them."""
-    from jaxsph import reduced as R
-    from jaxsph import sweep, units
-
     cfg = sweep.load_config(HEADING_TOML)
     runs = RP.Runs(RP.SCALES["small"], roller_params=cfg, params_source=HEADING_TOML)
     s0, p, st = runs._roller_model(35.0, 50.0)
@@ -112,7 +106,7 @@ def test_params_file_replaces_the_roller_parameters():
     assert float(p.inertia) == pytest.approx(cfg.inertia_factor * float(p_ref.inertia), rel=1e-6)
     assert float(p.alpha_r) == pytest.approx(cfg.alpha_r_factor * float(p_ref.alpha_r), rel=1e-6)
     assert runs._roller_model(40.0, 50.0)[2] == st  # same static for every phase
-    import dataclasses  # the config's noise mode reaches the roller static (the report line names it)
+    # the config's noise mode reaches the roller static (the report line names it)
     iso = RP.Runs(RP.SCALES["small"], roller_params=dataclasses.replace(cfg, noise_mode="isotropic"))
     assert st.noise_mode == "heading" and iso._roller_model(35.0, 50.0)[2].noise_mode == "isotropic"
 
@@ -160,8 +154,6 @@ HEADING_TOML = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep
 def heading_220(tmp_path_factory):
     """fig7, fig10, fig11 of the heading setting (calibrate/sweep_rollers_heading.toml: its [phases]
     30, 40, 60 Hz at 50 Oe) with the paper's 220 rollers for 800 periods, seed 0 (~4 min on 2 cores)."""
-    from jaxsph import sweep
-
     out = tmp_path_factory.mktemp("heading_220")
     sc = RP.Scale(rollers_n=220, rollers_periods=800, spinners_n=48, spinners_periods=100)
     runs = RP.Runs(sc, seed=0, roller_params=sweep.load_config(HEADING_TOML), params_source=HEADING_TOML)
@@ -255,8 +247,6 @@ def test_fig10_fig11_tiny_heading_runs_report_every_strobe_frame(tmp_path):
     """The fig10 and fig11 pipeline at a tiny size (8 rollers, 40 periods, heading setting): every
     frame of the second half (20) is a stroboscopic frame of each phase, the lock fraction is
     reported, the vortex cloud turns (rotation rate 0.42 Hz measured), and the plots are written."""
-    from jaxsph import sweep
-
     runs = RP.Runs(RP.Scale(rollers_n=8, rollers_periods=40, spinners_n=8, spinners_periods=10), seed=0,
                    roller_params=sweep.load_config(HEADING_TOML), params_source=HEADING_TOML)
     f10, f11 = RP.fig10(runs, str(tmp_path)), RP.fig11(runs, str(tmp_path))

@@ -52,7 +52,7 @@ full-model roller at 2 spacings per radius over 3 periods; minutes on 2 cores) a
 full-model roller at 3 spacings per radius over 10 periods, the first 5 left out of its means;
 hours). Each run is made once per invocation and shared by the figures that use it (``Runs``).
 
-Modules: ``settings`` (phases, presets, scales, names), ``runs`` (``Runs``), ``flow`` (the wall
+Modules: ``settings`` (phases, presets, scales, names), ``runs`` (``Runs``, ``ReducedRun``, ``RollerRun``), ``flow`` (the wall
 Stokes flow of the reduced vortex), ``figures`` (``fig2`` ... ``fig11``), ``plots`` (PNGs),
 ``report`` (report.md, results.json).
 """
@@ -69,7 +69,7 @@ from jaxsph.reproduce.figures import (RUNNERS, SYNC_CRITERIA, _slip_caveats, eye
                                       fig6, fig7, fig8, fig9, fig10, fig11)
 from jaxsph.reproduce.flow import flow_note, roller_stats, vortex_flow
 from jaxsph.reproduce.report import write_report
-from jaxsph.reproduce.runs import Runs, describe, describe_roller
+from jaxsph.reproduce.runs import ReducedRun, RollerRun, Runs, describe, describe_roller
 from jaxsph.reproduce.settings import (FIG2_SPINNER_SETTING, FIG8_DRIVES, FIGURES, FLOW_HEIGHT, FLOW_PROFILE_FRAMES,
                                        FULL_ROLLER_SETTING, GROUPS, MODEL_FULL, MODEL_REDUCED, MODEL_WALL_FLOW,
                                        PAIR_APPROACH_WARN, ROLLER_FRICTION, ROLLER_PHASES, SCALES, SPINNER_PHASES,
@@ -77,7 +77,7 @@ from jaxsph.reproduce.settings import (FIG2_SPINNER_SETTING, FIG8_DRIVES, FIGURE
 
 __all__ = ["FIG2_SPINNER_SETTING", "FIG8_DRIVES", "FIGURES", "FLOW_HEIGHT", "FLOW_PROFILE_FRAMES",
            "FULL_ROLLER_SETTING", "FigureResult", "GROUPS", "MODEL_FULL", "MODEL_REDUCED", "MODEL_WALL_FLOW",
-           "PAIR_APPROACH_WARN", "ROLLER_FRICTION", "ROLLER_PHASES", "RUNNERS", "Row", "Runs", "SCALES",
+           "PAIR_APPROACH_WARN", "ROLLER_FRICTION", "ROLLER_PHASES", "RUNNERS", "ReducedRun", "RollerRun", "Row", "Runs", "SCALES",
            "SPINNER_PHASES", "SYNC_CRITERIA", "Scale", "add_arguments", "describe", "describe_roller",
            "eye_spectrum", "fig10", "fig11", "fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9",
            "flow_note", "main", "reproduce", "resolve", "roller_stats", "verdict", "vortex_flow", "write_report"]

@@ -24,8 +24,8 @@ from jaxsph.reproduce.settings import (FIG2_SPINNER_SETTING, FIG8_DRIVES, FLOW_H
 def _spinner_period_means(run):
     """Per-period mean spin omega_bar (P, N) [rad/s] (net rotation over the period / its
     duration, from the interval means ``traj.spin``) and period-end positions (P, N, 2)."""
-    tr = run["traj"]
-    m = run["frames_per_period"]
+    tr = run.traj
+    m = run.frames_per_period
     p = tr.spin.shape[0] // m
     om = tr.spin[: p * m].reshape(p, m, -1).mean(axis=1)
     return om, tr.r[m - 1: p * m: m]
@@ -50,19 +50,19 @@ def fig2(runs: Runs, out_dir) -> FigureResult:
         run = runs.spinners(phase, FIG2_SPINNER_SETTING)
         om, rp = _spinner_period_means(run)
         h = second_half(om.shape[0])
-        spinning = np.abs(om[h]) > spin_threshold(run["f"])
+        spinning = np.abs(om[h]) > spin_threshold(run.f)
         frac = float(spinning.mean())
-        rate = float(np.mean(np.abs(om[h])) / (2 * math.pi * run["f"]))
-        s_bond, bonds = _bond_order(rp[-1], run["radius"])
+        rate = float(np.mean(np.abs(om[h])) / (2 * math.pi * run.f))
+        s_bond, bonds = _bond_order(rp[-1], run.radius)
         numbers[phase] = dict(spinning_fraction=frac, spin_rate_over_field=rate, bond_order_x=s_bond,
                               bonds_per_particle=bonds)
         if phase == "spinners":
-            rows.append(Row(f"{run['f']:g} Hz, {run['h0']:g} Oe: fraction of particles spinning "
+            rows.append(Row(f"{run.f:g} Hz, {run.h0:g} Oe: fraction of particles spinning "
                             f"(|period-mean spin| > 1 % of 2 pi f)", "spinners (rotating clusters) appear",
                             f"{frac:.2f} (mean |spin| = {rate:.3f} x 2 pi f)", MODEL_REDUCED,
                             verdict(run, frac > 0.5, "criterion: > 0.5")))
         else:
-            rows.append(Row(f"{run['f']:g} Hz, {run['h0']:g} Oe: bond order <cos 2 theta> along the field "
+            rows.append(Row(f"{run.f:g} Hz, {run.h0:g} Oe: bond order <cos 2 theta> along the field "
                             f"(pairs < 2.5 a), spinning fraction", "wires (chains along the field) appear",
                             f"{s_bond:.2f} ({bonds:.2f} bonds/particle), spinning {frac:.2f}", MODEL_REDUCED,
                             verdict(run, s_bond > 0.5 and bonds > 1.0 and frac < 0.1,
@@ -85,9 +85,9 @@ def fig2(runs: Runs, out_dir) -> FigureResult:
 def fig3(runs: Runs, out_dir) -> FigureResult:
     run = runs.spinners("spinners")
     om, _ = _spinner_period_means(run)
-    imb = np.asarray(obs.spinner_imbalance(om, threshold=spin_threshold(run["f"])))
+    imb = np.asarray(obs.spinner_imbalance(om, threshold=spin_threshold(run.f)))
     h = second_half(imb.size)
-    any_spin = float(np.mean(np.any(np.abs(om[h]) > spin_threshold(run["f"]), axis=1)))
+    any_spin = float(np.mean(np.any(np.abs(om[h]) > spin_threshold(run.f), axis=1)))
     mean_i, std_i = float(np.mean(imb[h])), float(np.std(imb[h]))
     centres, dens = (np.asarray(x) for x in obs.imbalance_histogram(imb[h], n_bins=20))
     meaningful = any_spin > 0.5
@@ -106,7 +106,7 @@ def fig3(runs: Runs, out_dir) -> FigureResult:
 
 def fig5(runs: Runs, out_dir) -> FigureResult:
     run = runs.rollers("flock")
-    tr = run["traj"]
+    tr = run.traj
     phi, mean_phi, mean_abs = roller_stats(run)
     h = second_half(phi.size)
     polar = float(np.mean(np.asarray(obs.polar_order(tr.v[h]))))
@@ -132,15 +132,15 @@ def fig7(runs: Runs, out_dir) -> FigureResult:
     rows, numbers, series, corr = [], {}, {}, {}
     for phase in runs.roller_phases:
         run = runs.rollers(phase)
-        tr = run["traj"]
+        tr = run.traj
         phi, mean_phi, mean_abs = roller_stats(run)
         h = second_half(phi.size)
-        a = run["radius"]
+        a = run.radius
         rm, c, n = (np.asarray(x) for x in obs.mean_velocity_correlation(tr.r[h][::10], tr.v[h][::10], 40 * a, 40))
         series[phase], corr[phase] = (tr.t, phi), (rm / a, np.where(n > 0, c, np.nan))
-        numbers[phase] = dict(phi_R=mean_phi, abs_phi_R=mean_abs, f=run["f"], H0=run["h0"])
+        numbers[phase] = dict(phi_R=mean_phi, abs_phi_R=mean_abs, f=run.f, H0=run.h0)
         p, ok, crit = paper[phase]
-        rows.append(Row(f"phi_R, {phase} ({run['f']:g} Hz, {run['h0']:g} Oe), mean over second half", p,
+        rows.append(Row(f"phi_R, {phase} ({run.f:g} Hz, {run.h0:g} Oe), mean over second half", p,
                         f"{mean_phi:+.3f} (mean |phi_R| {mean_abs:.3f})", MODEL_REDUCED,
                         verdict(run, ok(mean_abs), f"criterion: {crit}")))
     img = plots.fig7(series, corr, out_dir)
@@ -168,7 +168,7 @@ def _slip_caveats(res) -> str:
 
 def fig8(runs: Runs, out_dir) -> FigureResult:
     run = runs.rollers("vortex")
-    tr = run["traj"]
+    tr = run.traj
     h = second_half(tr.t.size)
     phi, mean_phi, _ = roller_stats(run)
     sign = 1.0 if mean_phi >= 0 else -1.0  # orient the profile so the vortex turns positively
@@ -193,7 +193,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
     curve = []
     for wt, lam in FIG8_DRIVES:
         sr = runs.single_roller(tuple({**base, "omega_tau": wt, "lam": lam}.items()))
-        res = sr["res"]
+        res = sr.res
         rolls = (0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
                  and res["direction_cos_vs_no_slip_rolling"] >= 0.9)
         curve.append(dict(omega_tau=wt, lam=lam, speed_over_w_a=res["speed_over_w_a"], slip_factor=res["slip_factor"],
@@ -206,7 +206,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
                                  "a Omega x z); zeta was set for 0.275 beforehand (ROLLER_FRICTION)")))
     smooth = runs.single_roller()
     rows.append(Row("same, smooth sphere (no contact friction, one roller, the scene default)", "0.25-0.3",
-                    f"{smooth['res']['speed_over_w_a']:.3f} at w tau = {smooth['drive']['omega_tau']:g}",
+                    f"{smooth.res['speed_over_w_a']:.3f} at w tau = {smooth.drive['omega_tau']:g}",
                     MODEL_FULL, "reported"))
     img = plots.fig8(R, V, out_dir, curve, fl)
     return FigureResult("fig8", "Vortex azimuthal velocity profile; slipping factor", rows, [img], notes=[
@@ -225,18 +225,18 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      fluid_V_peak=fl["v_peak"], fluid_R_peak=fl["r_peak"], fluid_V=fl["vt_profile"].tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
-                     setting=dict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth["res"]["speed_over_w_a"],
-                     smooth_slip_factor=smooth["res"]["slip_factor"]))
+                     setting=dict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth.res["speed_over_w_a"],
+                     smooth_slip_factor=smooth.res["slip_factor"]))
 
 
-def eye_spectrum(run: dict) -> dict:
+def eye_spectrum(run) -> dict:
     """fig10's analysis of a reduced vortex run (``Runs.rollers("vortex")``): the spectrum of the
     eye (the colloids' centre of mass, one sample per field period) over the second half, with
     ``freqs`` [Hz], ``power``, the highest peak ``f_peak`` [Hz], the ``resolution`` 1/T [Hz], its
     ``prominence`` (power over the median power), ``is_peak`` (an oscillation, not a drift: a
     maximum above the lowest bins, > 3x the median, no higher neighbour), the eye's ``rms``
     excursion [m] and the cloud's ``rotation_frequency`` |Omega| / 2 pi [Hz]."""
-    tr = run["traj"]
+    tr = run.traj
     eye = np.asarray(obs.vortex_eye(tr.r))
     h = second_half(tr.t.size)
     dt = float(tr.t[1] - tr.t[0])
@@ -290,16 +290,16 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
     rows, numbers, data = [], {}, {}
     for phase in runs.roller_phases:
         run = runs.rollers(phase)
-        tr = run["traj"]
-        idx = obs.stroboscopic_frames(tr.t, run["f"])
+        tr = run.traj
+        idx = obs.stroboscopic_frames(tr.t, run.f)
         h = idx[idx >= tr.t.size // 2]
         want, word = expected[phase]
-        label = f"stroboscopic cos(theta), {phase} ({run['f']:g} Hz, {run['h0']:g} Oe): bands"
+        label = f"stroboscopic cos(theta), {phase} ({run.f:g} Hz, {run.h0:g} Oe): bands"
         if h.size < 10:
             # too few frames at the field's zero crossing (a short run, or frames recorded off the
             # period): an empty sample is no uniform distribution
             data[phase] = (tr.t[:0], np.zeros((0, 0)))
-            numbers[phase] = dict(bands=None, f=run["f"], frames=int(h.size))
+            numbers[phase] = dict(bands=None, f=run.f, frames=int(h.size))
             rows.append(Row(label, word, f"not measurable: {h.size} frames of the second half at the field's zero "
                             "crossing (|t f - k| < 0.02)", MODEL_REDUCED,
                             "NOT met (not measurable)"))
@@ -309,7 +309,7 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
         data[phase] = (tr.t[h], c)
         high = centres[dens > 2.0 / 2.0]  # bins above 2x the uniform density on [-1, 1]
         where = ", ".join(f"{x:+.2f}" for x in high[:6]) + (" ..." if high.size > 6 else "")
-        numbers[phase] = dict(bands=nb, f=run["f"], band_bins=high.tolist(), mean_cos=float(np.mean(c)),
+        numbers[phase] = dict(bands=nb, f=run.f, band_bins=high.tolist(), mean_cos=float(np.mean(c)),
                               frames=int(h.size))
         ours = (f"{nb} band(s), dense bins at cos(theta) = {where}" if nb else "uniform (0 bands)")
         rows.append(Row(label, word, ours + f" ({h.size} frames)", MODEL_REDUCED,
@@ -347,7 +347,7 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
 
 def fig4(runs: Runs, out_dir) -> FigureResult:
     run = runs.single_roller(runs.full_roller_setting())
-    res = run["res"]
+    res = run.res
     rolls = 0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
     rows = [Row("path: max lateral deviation from the start-end chord / chord", "close to a straight line",
                 f"{100 * res['lateral_deviation']:.2f} % over {res['distance']:.2f} radii", MODEL_FULL,
@@ -389,7 +389,7 @@ def fig6(runs: Runs, out_dir) -> FigureResult:
 
 def fig9(runs: Runs, out_dir) -> FigureResult:
     run = runs.single_roller(runs.full_roller_setting())
-    res = run["res"]
+    res = run.res
     rest = res["height_rest_over_a"]
     lift_max = res["height_max_over_a"] - rest
     rows = [Row("colloid lift: max height of the centre above its rest height, / a", "significant lifting "

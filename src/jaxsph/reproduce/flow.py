@@ -18,7 +18,7 @@ from jaxsph.reproduce.settings import FLOW_HEIGHT, FLOW_PROFILE_FRAMES, second_h
 
 def roller_stats(run):
     """(phi_R(t) (T,), its mean and the mean of |phi_R| over the second half) of a reduced roller run."""
-    tr = run["traj"]
+    tr = run.traj
     phi = np.asarray(obs.rotational_order(tr.r, tr.v))
     h = second_half(phi.size)
     return phi, float(np.mean(phi[h])), float(np.mean(np.abs(phi[h])))
@@ -36,8 +36,8 @@ def vortex_flow(run, n_grid=41, n_z=24, z_top=12.0, n_angles=16):
       mass (fig8a's 0.1 mm bins to 2.5 mm), averaged over FLOW_PROFILE_FRAMES frames of the second
       half, with the ring mean of the vertical speed.
     """
-    tr = run["traj"]
-    a, alpha_s = run["radius"], run["alpha_s"]
+    tr = run.traj
+    a, alpha_s = run.radius, run.alpha_s
     _, mean_phi, _ = roller_stats(run)
     sign = 1.0 if mean_phi >= 0 else -1.0
     flip = np.array([1.0, sign])  # mirror y for a clockwise vortex: it then turns anticlockwise

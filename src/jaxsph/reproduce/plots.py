@@ -33,12 +33,12 @@ def fig2(plots, out_dir):
     fig, axes = plt.subplots(1, len(plots), figsize=(4.5 * len(plots), 4.2), squeeze=False)
     for ax, (phase, run, om, rp) in zip(axes[0], plots):
         spin = om[-1]
-        thr = spin_threshold(run["f"])
+        thr = spin_threshold(run.f)
         col = np.where(spin < -thr, "tab:red", np.where(spin > thr, "tab:blue", "0.6"))
         r = rp[-1] * 1e3
         ax.scatter(r[:, 0], r[:, 1], c=list(col), s=12)
         ax.set_aspect("equal")
-        ax.set_title(f"{phase}: {run['f']:g} Hz, {run['h0']:g} Oe\nred: clockwise, blue: ccw, grey: not spinning",
+        ax.set_title(f"{phase}: {run.f:g} Hz, {run.h0:g} Oe\nred: clockwise, blue: ccw, grey: not spinning",
                      fontsize=9)
         ax.set_xlabel("x [mm] (field axis)")
         ax.set_ylabel("y [mm]")
@@ -56,16 +56,16 @@ def fig3(run, imb, centres, dens, out_dir):
     a2.bar(centres, dens, width=centres[1] - centres[0])
     a2.set_xlabel("I (second half)")
     a2.set_ylabel("probability density")
-    fig.suptitle(f"spinner imbalance, reduced model, {run['f']:g} Hz, {run['h0']:g} Oe, N = {run['n']}")
+    fig.suptitle(f"spinner imbalance, reduced model, {run.f:g} Hz, {run.h0:g} Oe, N = {run.n}")
     return _save(fig, out_dir, "fig3_imbalance.png")
 
 
 def fig4(run, out_dir):
     plt = _plt()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
-    p = run["R"][:, :2] - run["R0"][:2]
+    p = run.R[:, :2] - run.R0[:2]
     a1.plot(p[:, 0], p[:, 1], lw=1.2)
-    h = math.radians(run["heading"])
+    h = math.radians(run.heading)
     L = max(float(np.max(np.linalg.norm(p, axis=1))), 1e-9)
     a1.plot([-L * math.cos(h), L * math.cos(h)], [-L * math.sin(h), L * math.sin(h)], "k:", lw=0.8,
             label="plane of the initial moment")
@@ -74,10 +74,10 @@ def fig4(run, out_dir):
     a1.set_ylabel("y / a")
     a1.set_title("single roller: path of the centre", fontsize=9)
     a1.legend(fontsize=8)
-    r, v = run["fluid_r"], run["fluid_v"]
-    c = run["R_end_in_box"]  # the fluid positions are in the periodic box, the track is unwrapped
+    r, v = run.fluid_r, run.fluid_v
+    c = run.R_end_in_box  # the fluid positions are in the periodic box, the track is unwrapped
     zc = c[2]
-    sl = np.abs(r[:, 2] - zc) < run["dx"]
+    sl = np.abs(r[:, 2] - zc) < run.dx
     a2.quiver(r[sl, 0], r[sl, 1], v[sl, 0], v[sl, 1], np.hypot(v[sl, 0], v[sl, 1]), cmap="viridis")
     a2.add_patch(plt.Circle((c[0], c[1]), 1.0, fill=False, color="r"))
     a2.set_aspect("equal")
@@ -90,9 +90,9 @@ def fig4(run, out_dir):
 def fig9(run, out_dir):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    s = run["R"][:, 2] - run["z_wall"]
-    ax.plot(run["t"] / run["period"], s - 1.0)
-    ax.axhline(run["res"]["height_rest_over_a"] - 1.0, color="k", ls=":", lw=0.8, label="contact rest height")
+    s = run.R[:, 2] - run.z_wall
+    ax.plot(run.t / run.period, s - 1.0)
+    ax.axhline(run.res["height_rest_over_a"] - 1.0, color="k", ls=":", lw=0.8, label="contact rest height")
     ax.set_xlabel("t / field period")
     ax.set_ylabel("(D_c - a) / a")
     ax.legend(fontsize=8)
@@ -113,12 +113,12 @@ def fig6(fl, run, out_dir):
     fig.colorbar(im, ax=ax, label="in-plane fluid speed [mm/s]")
     step = max(1, x.size // 20)
     ax.quiver(x[::step], x[::step], u[::step, ::step, 0], u[::step, ::step, 1], color="w", width=0.003)
-    r = (run["traj"].r[-1] * np.array([1.0, 1.0 if fl["mean_phi"] >= 0 else -1.0]) - fl["com"]) / fl["radius"]
+    r = (run.traj.r[-1] * np.array([1.0, 1.0 if fl["mean_phi"] >= 0 else -1.0]) - fl["com"]) / fl["radius"]
     ax.scatter(r[:, 0], r[:, 1], s=4, c="r", label="rollers")
     ax.set_aspect("equal")
     ax.set_xlabel("x / a (from the centre of mass)")
     ax.set_ylabel("y / a")
-    ax.set_title(f"fluid {FLOW_HEIGHT:g} a above the wall, last frame ({run['f']:g} Hz, {run['h0']:g} Oe)\n"
+    ax.set_title(f"fluid {FLOW_HEIGHT:g} a above the wall, last frame ({run.f:g} Hz, {run.h0:g} Oe)\n"
                  "wall Stokes flow of the reduced rollers", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
     return _save(fig, out_dir, "fig6_vortex_flow.png")
@@ -147,7 +147,7 @@ def fig9_flow(fl, out_dir):
 
 def fig5(run, out_dir):
     plt = _plt()
-    tr = run["traj"]
+    tr = run.traj
     r, v = tr.r[-1] * 1e3, tr.v[-1]
     rgb = np.asarray(obs.flock_colours(v))
     fig, ax = plt.subplots(figsize=(4.8, 4.6))
@@ -156,7 +156,7 @@ def fig5(run, out_dir):
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title(f"rollers, {run['f']:g} Hz, {run['h0']:g} Oe, last frame\ncolour = direction of motion (Fig. 5 rule)",
+    ax.set_title(f"rollers, {run.f:g} Hz, {run.h0:g} Oe, last frame\ncolour = direction of motion (Fig. 5 rule)",
                  fontsize=9)
     return _save(fig, out_dir, "fig5_flocks.png")
 

@@ -2,12 +2,9 @@
 
 ``Runs`` runs each case once and caches it: the reduced rollers of a phase (``rollers``), the
 reduced spinners (``spinners``), the full-model lone roller (``single_roller``) and the wall
-Stokes flow of the reduced vortex (``vortex_flow``). A reduced run is a dict with the numpy
-trajectory ``traj`` (``reduced.Trajectory``: r (T, N, 2) [m], v [m/s], u, omega, spin, t [s]),
-its ``f`` [Hz], ``h0`` [Oe], ``n``, ``radius`` [m], ``periods``, ``frames_per_period``,
-``unstable_at`` (first non-finite period or None) and the wall time; a full-model run holds
-the roller's track (t, R, omega in units a = rho0 = nu = 1), the analysis ``res`` of
-``validation.rollers.analyse_roller`` and the scene setting.
+Stokes flow of the reduced vortex (``vortex_flow``). A reduced run is a ``ReducedRun`` (the
+numpy trajectory and the case), a full-model run a ``RollerRun`` (the roller's track, the
+analysis of ``validation.rollers.analyse_roller`` and the scene setting).
 """
 
 from __future__ import annotations
@@ -17,6 +14,7 @@ import inspect
 import math
 import sys
 import time
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
@@ -33,8 +31,86 @@ from jaxsph.validation import progress_named
 from jaxsph.validation import rollers as VR
 
 
+class _Record:
+    """Mapping-style read access (``run["f"]``) beside the attributes, for scripts."""
+
+    def __getitem__(self, key):
+        return getattr(self, key)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReducedRun(_Record):
+    """A reduced-model run (``Runs.rollers``, ``Runs.spinners``).
+
+    traj: ``reduced.Trajectory`` as numpy arrays, frames every ``steps_per_period /
+    frames_per_period`` steps (r (T, N, 2) [m], v (T, N, 2) [m/s], u (T, N, 3), omega, spin
+    [rad/s], t (T,) [s]); f [Hz], h0 [Oe], radius [m]; periods: whole periods analysed
+    (fewer than ``periods_asked`` when the run went non-finite in period ``unstable_at``);
+    alpha_s: the rollers' slipping factor (None for spinners); params_note: the stated
+    setting for the report; wall [s] includes compilation.
+    """
+
+    kind: str
+    phase: str
+    f: float
+    h0: float
+    traj: object
+    radius: float
+    n: int
+    params_note: str
+    alpha_s: Optional[float]
+    n_sub: int
+    steps_per_period: int
+    wall: float
+    frames_per_period: int
+    periods: int
+    unstable_at: Optional[int]
+    seed: int
+    periods_asked: int
+
+
+@dataclasses.dataclass(frozen=True)
+class RollerRun(_Record):
+    """A full-model lone-roller run (``Runs.single_roller``), units a = rho0 = nu = 1.
+
+    t (K,), R (K, 3) (unwrapped across the periodic cell), omega (K, 3): roller 0 at every
+    step; R0, z_wall, period, drive (``roller_cases.drive_parameters``); res: the analysis of
+    ``validation.rollers.analyse_roller`` (slip, turns per period, heights, ...); fluid_r,
+    fluid_v (M, 3): the fluid particles at the end, R_end_in_box the roller's centre there;
+    the scene setting (wall_friction ... box) as run; dx = 1 / n_radius; wall [s].
+    """
+
+    t: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    R0: np.ndarray
+    z_wall: float
+    period: float
+    drive: dict
+    res: dict
+    dt: float
+    n_steps: int
+    wall: float
+    n_particles: int
+    dx: float
+    n_radius: int
+    heading: float
+    fluid_r: np.ndarray
+    fluid_v: np.ndarray
+    R_end_in_box: np.ndarray
+    wall_friction: float
+    friction_load_max: float
+    pressure_closure: bool
+    conserve_volume: bool
+    background_pressure: float
+    pair: bool
+    box: tuple
+    unstable_at: Optional[int] = None
+    kind: str = "single_roller"
+
+
 class Runs:
-    """Reduced-model runs shared by the figures of one invocation (numpy trajectories)."""
+    """The runs of one invocation, each made once: ``ReducedRun``s and ``RollerRun``s."""
 
     def __init__(self, scale: Scale, seed: int = 0, roller_params=None, params_source="", progress=False):
         """roller_params: an optional ``sweep.SweepConfig`` whose [params] (effective inertia,
@@ -47,12 +123,12 @@ class Runs:
         phases = getattr(roller_params, "phases", None)
         self.roller_phases = ({n: (f, h) for n, f, h in phases} if phases else dict(ROLLER_PHASES))
 
-    def rollers(self, phase: str) -> dict:
+    def rollers(self, phase: str) -> ReducedRun:
         if ("rollers", phase) not in self._cache:
             self._cache[("rollers", phase)] = self._run("rollers", phase)
         return self._cache[("rollers", phase)]
 
-    def spinners(self, phase: str, setting=()) -> dict:
+    def spinners(self, phase: str, setting=()) -> ReducedRun:
         """setting: (name, value) pairs replacing the defaults (e.g. ``FIG2_SPINNER_SETTING``):
         ``moment_emu``, ``initial_moments`` (spinners_scene keywords) and ``alpha_r_factor``
         (multiplies the bulk rotational drag)."""
@@ -61,7 +137,7 @@ class Runs:
             self._cache[key] = self._run("spinners", phase, dict(setting))
         return self._cache[key]
 
-    def single_roller(self, setting=()) -> dict:
+    def single_roller(self, setting=()) -> RollerRun:
         """setting: (name, value) pairs of ``scenes.roller_cases.single_roller`` keywords replacing
         its defaults (e.g. ``FULL_ROLLER_SETTING``, with another ``omega_tau`` and ``lam`` for fig8b)."""
         key = ("single_roller", tuple(sorted(dict(setting).items())))
@@ -85,7 +161,7 @@ class Runs:
             print(f"reproduce: {msg}", file=sys.stderr, flush=True)
 
     def _run_single_roller(self, setting):
-        """Full model: one roller on the bottom wall (validation_rollers' scene, step and analysis)."""
+        """Full model: one roller on the bottom wall (the scene, step and analysis of ``validation.rollers``)."""
         kw = {"n_radius": self.scale.roller_n_radius, **setting}
         a = {k: p.default for k, p in inspect.signature(roller_cases.single_roller).parameters.items()}
         a.update(kw)
@@ -113,14 +189,14 @@ class Runs:
                 t, R_all[:, 0], R_all[:, 1], period=period, radius=1.0, box=scene.static.box)
         parts = cs.sim.particles
         fluid = np.asarray(parts.kind) == S.FLUID
-        return dict(kind="single_roller", t=t, R=R, omega=om, R0=R0, z_wall=z_wall, period=period, drive=dict(drv),
-                    res=res, dt=dt, n_steps=n_steps, wall=wall, n_particles=int(scene.static.n),
-                    dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
-                    fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
-                    R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
-                    friction_load_max=a["friction_load_max"], pressure_closure=bool(a["pressure_closure"]),
-                    conserve_volume=bool(a["conserve_volume"]), background_pressure=float(a["background_pressure"]),
-                    pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]), unstable_at=None)
+        return RollerRun(t=t, R=R, omega=om, R0=R0, z_wall=z_wall, period=period, drive=dict(drv),
+                         res=res, dt=dt, n_steps=n_steps, wall=wall, n_particles=int(scene.static.n),
+                         dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
+                         fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
+                         R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
+                         friction_load_max=a["friction_load_max"], pressure_closure=bool(a["pressure_closure"]),
+                         conserve_volume=bool(a["conserve_volume"]), background_pressure=float(a["background_pressure"]),
+                         pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]))
 
     def _roller_model(self, f, h0):
         """(state0, params, static) of a roller phase from the --params sweep config."""
@@ -189,11 +265,11 @@ class Runs:
                            f"{' (heading: about the wall normal only)' if c.noise_mode == 'heading' else ''}"
                            f"{f', heading alignment {c.align:g} / self-alignment {c.selfalign:g}' if c.align or c.selfalign else ''}"
                            " (effective values, not Table II)")
-        return dict(kind=kind, phase=phase, f=f, h0=h0, traj=traj, radius=float(p.radius), n=st.n, params_note=params_note,
-                    alpha_s=float(p.alpha_s) if kind == "rollers" else None,
-                    n_sub=st.n_sub, steps_per_period=st.steps_per_period, wall=wall,
-                    frames_per_period=fpp, periods=periods, unstable_at=unstable_at, seed=self.seed,
-                    periods_asked=st.n_steps // st.steps_per_period)
+        return ReducedRun(kind=kind, phase=phase, f=f, h0=h0, traj=traj, radius=float(p.radius), n=st.n, params_note=params_note,
+                          alpha_s=float(p.alpha_s) if kind == "rollers" else None,
+                          n_sub=st.n_sub, steps_per_period=st.steps_per_period, wall=wall,
+                          frames_per_period=fpp, periods=periods, unstable_at=unstable_at, seed=self.seed,
+                          periods_asked=st.n_steps // st.steps_per_period)
 
 
 def _as_dtype_of(ref, value):
@@ -203,13 +279,13 @@ def _as_dtype_of(ref, value):
 
 def describe(run) -> str:
     """One report note on a reduced run: the case, its sizes, wall time, setting and stability."""
-    text = (f"{run['kind']}, {run['phase']} case: f = {run['f']:g} Hz, H0 = {run['h0']:g} Oe, N = {run['n']}, "
-            f"{run['periods']} periods ({run['periods'] / run['f']:.2f} s), {run['steps_per_period']} steps/period "
-            f"x {run['n_sub']} rotational sub-steps, seed {run['seed']}; wall {run['wall']:.1f} s (incl. compilation)")
-    if run.get("params_note"):
-        text += "; " + run["params_note"]
-    if run["unstable_at"] is not None:
-        text += (f". **UNSTABLE**: NaN/Inf in period {run['unstable_at']} of {run['periods_asked']} (particles "
+    text = (f"{run.kind}, {run.phase} case: f = {run.f:g} Hz, H0 = {run.h0:g} Oe, N = {run.n}, "
+            f"{run.periods} periods ({run.periods / run.f:.2f} s), {run.steps_per_period} steps/period "
+            f"x {run.n_sub} rotational sub-steps, seed {run.seed}; wall {run.wall:.1f} s (incl. compilation)")
+    if run.params_note:
+        text += "; " + run.params_note
+    if run.unstable_at is not None:
+        text += (f". **UNSTABLE**: NaN/Inf in period {run.unstable_at} of {run.periods_asked} (particles "
                  f"overlapping in the reduced model's contact step); only the periods before it are analysed")
     return text
 
@@ -217,21 +293,21 @@ def describe(run) -> str:
 
 def describe_roller(run) -> str:
     """One report note on a full-model lone-roller run: resolution, drive, setting, cell and steps."""
-    d = run["drive"]
-    return (f"full model, single roller: nondimensional (a = rho0 = nu = 1), {run['n_radius']} SPH spacings per "
-            f"radius, {run['n_particles']} particles, drive Lambda = m B0/(I w^2) = {d['lam']:g}, w tau = "
+    d = run.drive
+    return (f"full model, single roller: nondimensional (a = rho0 = nu = 1), {run.n_radius} SPH spacings per "
+            f"radius, {run.n_particles} particles, drive Lambda = m B0/(I w^2) = {d['lam']:g}, w tau = "
             f"{d['omega_tau']:g} (f = {d['freq']:.3f}, chosen so that a lone roller rolls; the paper's 60 um "
             f"roller in water at 40 Hz has Lambda = 136, w tau = 0.54), "
-            + (f"contact friction zeta = {run['wall_friction']:g} (a stated setting"
-               + (f", load factor at most {run['friction_load_max']:g}" if run.get("friction_load_max") else "")
-               + "), " if run["wall_friction"] else
+            + (f"contact friction zeta = {run.wall_friction:g} (a stated setting"
+               + (f", load factor at most {run.friction_load_max:g}" if run.friction_load_max else "")
+               + "), " if run.wall_friction else
                "no contact friction, ")
-            + ("pressure closure on (rigid docstring), " if run.get("pressure_closure") else "")
-            + ("fluid volume held (conserve_volume), " if run.get("conserve_volume") else "")
-            + (f"background pressure {run['background_pressure']:g} rho0 c0^2, " if run.get("background_pressure") else "")
-            + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run["pair"] else "one roller per periodic cell, ")
-            + f"heading {run['heading']:g} deg, "
-            + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run["box"], run["box"][2])
-            + f"{run['n_steps']} steps of dt = {run['dt']:.3g} ({run['t'][-1] / run['period']:.1f} periods); "
-            f"wall {run['wall']:.1f} s")
+            + ("pressure closure on (rigid docstring), " if run.pressure_closure else "")
+            + ("fluid volume held (conserve_volume), " if run.conserve_volume else "")
+            + (f"background pressure {run.background_pressure:g} rho0 c0^2, " if run.background_pressure else "")
+            + ("a pair turned 180 deg about z (no belt flow in the periodic cell), " if run.pair else "one roller per periodic cell, ")
+            + f"heading {run.heading:g} deg, "
+            + "cell {:g} x {:g} x {:g} a (lid {:g} a above the wall), ".format(*run.box, run.box[2])
+            + f"{run.n_steps} steps of dt = {run.dt:.3g} ({run.t[-1] / run.period:.1f} periods); "
+            f"wall {run.wall:.1f} s")
 

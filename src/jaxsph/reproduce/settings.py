@@ -111,8 +111,8 @@ def resolve(figure: str) -> tuple:
 
 def verdict(run, ok: bool, criterion: str) -> str:
     """'met' / 'NOT met' with the criterion; a run that went unstable never meets it."""
-    if run.get("unstable_at") is not None:
-        return f"NOT met (run unstable in period {run['unstable_at']}; {criterion})"
+    if run.unstable_at is not None:
+        return f"NOT met (run unstable in period {run.unstable_at}; {criterion})"
     return ("met" if ok else "NOT met") + f" ({criterion})"
 
 
