@@ -136,6 +136,7 @@ def parse_config(text: str, *, source: str = "<string>", registry=None) -> RunCo
 
 def run_scenes() -> dict:
     """Scene name -> builder for ``jaxsph run``: the fluid scenes and the rigid-colloid scenes."""
+    # imported here: jaxsph.scenes loads the SPH code and jax-md, which reading a config does not need
     from jaxsph.scenes import COLLOID_SCENES, REGISTRY
 
     return {**REGISTRY, **COLLOID_SCENES}

@@ -63,6 +63,9 @@ from jaxsph import io as jio
 from jaxsph.config import RunConfig, load_config
 from jaxsph.errors import ConfigError, InputError, UnstableRunError
 
+# The SPH and colloid modules (jaxsph.sph, jaxsph.colloids; they load jax-md, ~10 s on a busy
+# CPU) are imported inside the functions that need them, so ``jaxsph run --help`` answers at once.
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="TOML run configuration (see jaxsph.config for the schema)")

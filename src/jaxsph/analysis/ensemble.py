@@ -35,8 +35,11 @@ import math
 import h5py
 import numpy as np
 
+from jaxsph.analysis import observables as obs
 from jaxsph.errors import InputError
 
+# jaxsph.scenes and jaxsph.colloids (which load the SPH code and jax-md) are imported inside the
+# functions that need them: ``import jaxsph.analysis`` stays light for the reduced-model paths.
 
 CLIMBED = 1.5  # centre height / a above which a roller is counted as off the wall (on a neighbour)
 
@@ -82,7 +85,6 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     """Observables of a roller-ensemble output (module docstring); ``skip_periods``: the start-up
     left out of the means (the ``late`` entries average the second half of what is left).
     ``scene``: the built scene, if at hand (else rebuilt from the stored config)."""
-    from jaxsph.analysis import observables as obs
     from jaxsph.colloids import rigid
 
     d = read_tracks(path)

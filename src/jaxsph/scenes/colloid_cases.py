@@ -6,10 +6,10 @@ lattice points with |x - R| < a become colloid members.
 
 * ``rotating_sphere`` (2D disk / 3D sphere): spun at fixed Omega (3D about z) inside a concentric
   fixed no-slip wall of radius R_o = outer_ratio * a (circular / spherical Couette; exact torque
-  in ``validation_colloids.couette_torque``).
+  in ``validation.colloids.couette_torque``).
 * ``shear_spin`` (2D): a torque-free disk held at the centre of a plane Couette flow between
   walls moving at -/+ U/2 (gap H = gap_ratio * a, periodic length = period_ratio * a); Stokes
-  reference for that confined periodic row in ``validation_colloids.confined_shear_reference``
+  reference for that confined periodic row in ``validation.colloids.confined_shear_reference``
   (-> -gamma_dot / 2 when unconfined).
 * ``stokes_drag`` (2D / 3D): a disk / sphere held fixed in a periodic square / cube, fluid driven
   past it by a body force (square array of cylinders / simple-cubic array of spheres).
@@ -18,9 +18,8 @@ lattice points with |x - R| < a become colloid members.
 * ``colloid_box``: fluid and free colloids in a fully periodic box (momentum conservation,
   magnetic drive).
 
-These scenes are driven by ``rigid.CoupledSimulator`` (not by ``jaxsph run``, whose driver
-steps the fluid only), so they are exported from ``jaxsph.scenes`` but not put in
-``jaxsph.scenes.REGISTRY``.
+These scenes are stepped by ``rigid.CoupledSimulator`` and listed in
+``jaxsph.scenes.COLLOID_SCENES`` (``jaxsph validate`` and ``jaxsph run`` configs name them).
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ import numpy as np
 from jaxsph.colloids import rigid
 from jaxsph.errors import ConfigError
 from jaxsph.scenes.fluid_cases import (H_OVER_DX, _common, _int_at_least, _nonneg, _positive, lattice)
+from jaxsph.sph.kernels import get_kernel
 from jaxsph.sph.state import COLLOID, FLUID, WALL, Static, make_params, make_particles, make_state
 
 
@@ -57,8 +57,6 @@ def _finish(name, dim, fluid_r, fluid_v, wall_r, wall_v, centres, radii, members
     P, (n_f, n_w, n_c) = _assemble(fluid_r, fluid_v, wall_r, wall_v, np.asarray(r_m), np.asarray(v_m), rho0,
                                    dx, dim, dtype)
     params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0] * dim, dtype=dtype)
-    from jaxsph.sph.kernels import get_kernel
-
     static = Static(dim=dim, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
                     periodic=tuple(periodic), kernel=kernel, dx=dx, cutoff=get_kernel(kernel).support * h,
                     shifting=shifting, name=name)

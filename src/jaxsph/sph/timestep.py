@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from jaxsph.colloids import contact
 from jaxsph.errors import ConfigError
 
 CFL_ACOUSTIC = 0.25
@@ -85,8 +86,6 @@ def colloid_time_step_limits(state, params, static, bodies, ext, *, speed: float
     estimate); the current max |V| is used when larger. Limits that do not apply (no field,
     one colloid, no wall, zero speed) are inf.
     """
-    from jaxsph.colloids import contact
-
     lim = time_step_limits(state.sim, params, static)
     f = float(ext.freq)
     lim["field"] = 1.0 / (FIELD_STEPS * f) if f > 0 and float(ext.b0) != 0 else math.inf
