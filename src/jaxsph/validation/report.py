@@ -198,13 +198,14 @@ def _cell(text) -> str:
 PROVENANCE_FIELDS = ("git_commit", "jaxsph", "jax", "numpy", "dtype", "cpu", "cpu_count", "date")
 
 
-def render(results: list[dict]) -> str:
-    """The Markdown report of the case results (as ``load_results`` returns them)."""
+def render(results: list[dict], directory: str = "DIR") -> str:
+    """The Markdown report of the case results (as ``load_results`` returns them from ``directory``)."""
     n_pass = sum(bool(r["passed"]) for r in results)
+    d = directory.rstrip("/") or "/"
     lines = ["# Validation report", "",
              f"{n_pass} of {len(results)} cases passed. Each case ran at its defaults "
-             "(`jaxsph validate all --out DIR`); the numbers below are read from DIR/<case>.json "
-             "(`jaxsph validate --report DIR` remakes this file from them).", "",
+             f"(`jaxsph validate all --out {d}`); the numbers below are read from {d}/<case>.json "
+             f"(`jaxsph validate --report {d}` remakes this file from them).", "",
              "| case | reference | metric | error | tolerance | passed | wall s |",
              "|---|---|---|---|---|---|---|"]
     for r in results:
@@ -240,7 +241,7 @@ def render(results: list[dict]) -> str:
 
 def write_report(directory: str) -> str:
     """Write ``directory/report.md`` from the case JSON files there; return its path."""
-    text = render(load_results(directory))
+    text = render(load_results(directory), os.path.relpath(directory) if not os.path.isabs(directory) else directory)
     path = os.path.join(directory, "report.md")
     with open(path, "w") as f:
         f.write(text)
