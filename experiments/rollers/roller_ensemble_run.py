@@ -1,5 +1,5 @@
-"""Summary of a full-model run of the paper's 3D roller scene (issue 5: "the 3D 40,000-particle
-scene runs at least 1 s of physical time on 2 cores; the wall time is reported").
+"""Summary of a full-model run of the paper's 3D roller scene (40,768 particles): how far it gets
+in physical time on 2 cores, and its wall time.
 
 Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland kernel):
 

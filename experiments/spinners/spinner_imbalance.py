@@ -1,4 +1,4 @@
-"""Spinner imbalance I = (N+ - N-)/(N+ + N-) of the reduced 2D spinners (issue 5, fig3).
+"""Spinner imbalance I = (N+ - N-)/(N+ + N-) of the reduced 2D spinners (fig3).
 
 Runs ``reduced.spinners_scene`` (default 25 Oe, 50 Hz, 320 steps per period, squeeze film on)
 for each seed and prints one JSON object (``experiments/_report.py``). Per seed:

@@ -18,7 +18,7 @@ writes) one JSON object; per run:
 * ``lone``            a lone spinner's spinning fraction (8 starts) and mean spin at each
                       frequency, and f_c = m B0 / (4 pi alpha_r) (``spinner_dt_convergence.lone``).
 
-The scan of issue 5 and the setting it found (numbers in ``reduced.spinners_scene``):
+The scan and the setting it found (numbers in ``reduced.spinners_scene``):
 
     python experiments/spinners/spinner_phases.py --c 1.5 2 2.5 --start random aligned --seeds 0 1
     python experiments/spinners/spinner_phases.py --c 0.5 --moment 0.4e-6 --start aligned random --seeds 0 1 2 3
