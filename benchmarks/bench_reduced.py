@@ -9,8 +9,7 @@ resident memory, and the two-device sweep can set XLA_FLAGS before jax starts).
 Compile time is always reported apart from run time.
 
 * ``rollout``: steps/s of ``simulate`` for N rollers at 40 Hz, 50 Oe (40 steps per
-  period, n_sub = 10); the default scheme (dipole field at every sub-step) and the
-  frozen-field variant side by side.
+  period, n_sub = 10; dipole field re-applied at every sub-step).
 * ``gradient``: one calibration-style gradient, d loss/d (alpha_s, alpha_t, alpha_r) with
   loss = mean over an ensemble of W windows (independent initial states) of the
   mean squared velocity over the last quarter of each window, ``jax.checkpoint`` per chunk
@@ -21,11 +20,10 @@ Compile time is always reported apart from run time.
   (10^4 / W) steps = 10^4 steps in all (measured with the default ``--total-steps``); ``each``:
   W windows x 10^4 steps each, extrapolated from the measured run linearly in the step
   count (not measured); with a smaller ``--total-steps`` the 10^4 figure is extrapolated too. Also the
-  gradient's finiteness (chaotic windows overflow, see reduced.py).
+  gradient's finiteness (chaotic windows overflow, see docs/model_reduced.md).
 * ``gradient2``: the same gradient with ``--xla_force_host_platform_device_count=2`` and the
   windows split over the two host devices (``jax.shard_map`` over the window axis, ``lax.map``
-  inside; ``JAXSPH_SPD_SOLVE=batched``, i.e. the plain LAPACK Cholesky, nothing being batched
-  there). Measured 2026-12-20: 69.0 s against 90.5 s on one device (1.31x; forward 11.9 s
+  inside: nothing is batched there, so each Cholesky is one plain LAPACK call). Measured 2026-12-20: 69.0 s against 90.5 s on one device (1.31x; forward 11.9 s
   against 20.3 s, 1.7x), peak memory 1.76 GB against 0.67 GB.
 * ``sweep`` / ``sweep2``: per grid point, the vmapped batch (``sweep.batch_runner``, the
   code ``jaxsph sweep`` runs) against a Python loop over the same points calling the jitted
@@ -69,12 +67,11 @@ def bench_rollout(n, steps):
     s0, p, st = R.rollers_scene(n=n, n_periods=1, steps_per_period=40, n_sub=10)
     out = dict(n=n, steps=steps, n_sub=st.n_sub, f_hz=40.0, h0_oe=50.0, steps_per_period=40,
                n_sub_required=R.required_n_sub(p, st, 40.0, p.b0))
-    for name, frozen in (("field_every_substep", False), ("frozen_field", True)):
-        st_v = dataclasses.replace(st, n_steps=steps, record_every=40, frozen_dipole_field=frozen)
-        f = jax.jit(R.simulate, static_argnums=2)
-        t_first, _ = _time(f, s0, p, st_v)
-        t_run, _ = _time(f, s0, p, st_v)
-        out[name] = dict(compile_s=t_first - t_run, run_s=t_run, steps_per_s=steps / t_run)
+    st_v = dataclasses.replace(st, n_steps=steps, record_every=40)
+    f = jax.jit(R.simulate, static_argnums=2)
+    t_first, _ = _time(f, s0, p, st_v)
+    t_run, _ = _time(f, s0, p, st_v)
+    out["field_every_substep"] = dict(compile_s=t_first - t_run, run_s=t_run, steps_per_s=steps / t_run)
     return out
 
 
@@ -173,15 +170,15 @@ def bench_sweep(n, steps, nf, nh, sharded):
     for k in range(g):
         loop_res.append(jax.block_until_ready(single(jax.tree_util.tree_map(lambda x: x[k], pg))))
     t_loop = time.perf_counter() - t0
-    S._RUNNERS.clear()
-    before = S.TRACE_COUNT["batch"]
+    S.clear_runner_cache()
+    before = S.trace_count()
     run = lambda: S.run_sweep(s0, base, st, cfg.f, cfg.H0, n_window=n_window)
     t_first, _ = _time(run)
     t_vmap, res = _time(run)
     phi_loop = np.array([float(r["phi_R"]) for r in loop_res]).reshape(nf, nh)
     return dict(n=n, steps=steps, n_sub=st.n_sub, grid=[nf, nh], devices=len(jax.local_devices()),
                 sharded_over=len(jax.local_devices()) if sharded else 1,
-                traces=S.TRACE_COUNT["batch"] - before,
+                traces=S.trace_count() - before,
                 vmap_compile_s=t_first - t_vmap, vmap_s=t_vmap, vmap_s_per_point=t_vmap / g,
                 loop_compile_s=t_c - t_c2, loop_s=t_loop, loop_s_per_point=t_loop / g,
                 speedup_loop_over_vmap=t_loop / t_vmap,
@@ -237,8 +234,6 @@ def main():
         env = dict(os.environ)
         if part in ("sweep2", "gradient2"):
             env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
-        if part == "gradient2":  # inside lax.map nothing is batched: the plain LAPACK Cholesky
-            env.setdefault("JAXSPH_SPD_SOLVE", "batched")
         argv = [sys.executable, __file__, "--child", part] + [x for x in sys.argv[1:] if x != "--child"]
         t0 = time.perf_counter()
         proc = subprocess.run(argv, env=env, capture_output=True, text=True)

@@ -1,24 +1,23 @@
-"""Sharded CPU sweeps with the Cholesky kept: batched vs unbatched (sequential) LAPACK vs CG.
+"""Sharded CPU sweeps: batched vs unbatched (sequential) LAPACK Cholesky.
 
     python benchmarks/sweep_devices.py [--n 64] [--steps 400] [--grid 4x4] [--reps 3]
         [--hang-runs 5] [--hang-timeout 150] [--batched-hang-runs 2] [--json PATH]
 
-Every case runs in its own child process, the solver picked with JAXSPH_SPD_SOLVE
-(reduced._spd_solve_mode) and the device count with
-XLA_FLAGS=--xla_force_host_platform_device_count, both set before jax starts.
+The package picks the Cholesky from the backend and device count
+(``jaxsph.reduced.solve.unbatched_cholesky``: unbatched on a CPU backend with several
+devices). To measure the alternative, each child process here may override that choice
+before anything is traced (``--cholesky batched|sequential``, a benchmark-only switch);
+the device count is set with XLA_FLAGS=--xla_force_host_platform_device_count before jax starts.
 
 * ``hang``: ``--hang-runs`` runs of a small sharded sweep (2 host devices, N = 32, 4 x 2 grid,
-  120 steps, friction-free rollers as ``jaxsph sweep`` builds them) with the unbatched
-  Cholesky, each killed after ``--hang-timeout`` s; then ``--batched-hang-runs`` runs of the same
-  sweep with the batched Cholesky (the configuration that hung before), to show the check can fail.
-* ``friction``: ``--friction-runs`` runs of the vmapped alignment-friction case of
-  tests/test_reduced_alignment.py (two factorisations per step, one solve with a matrix
-  right-hand side) with its batch sharded over 2 host devices, sequential Cholesky, 3 calls each.
+  120 steps, rollers as ``jaxsph sweep`` builds them) with the unbatched Cholesky, each killed
+  after ``--hang-timeout`` s; then ``--batched-hang-runs`` runs of the same sweep with the
+  batched Cholesky (the configuration that hung), to show the check can fail.
 * ``speed``: the 4 x 4 sweep at N = 64, 400 steps (as bench_reduced.py's sweep section:
-  ``sweep.run_sweep``, 40 steps per period, n_sub as build_model sets it) for
-  1 device batched / 1 device sequential / 2 devices sequential / 2 devices CG. Per case: the
-  first call (compile + run) and ``--reps`` timed calls (min and median), per grid point, and
-  the largest |difference| of |phi_R| and of the speed from the 1-device batched case.
+  ``sweep.run_sweep``, 40 steps per period, n_sub as build_model sets it) for 1 device batched /
+  1 device sequential / 2 devices sequential. Per case: the first call (compile + run) and
+  ``--reps`` timed calls (min and median), per grid point, and the largest |difference| of
+  |phi_R| and of the speed from the 1-device batched case.
 The load average (os.getloadavg) is recorded before and after every case.
 """
 
@@ -36,49 +35,17 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _report  # noqa: E402  (no jax import: the device count is set per child process)
 
 CASES = (("1dev_batched", 1, "batched"), ("1dev_sequential", 1, "sequential"),
-         ("2dev_sequential", 2, "sequential"), ("2dev_cg", 2, "cg"))
-
-
-def _child_friction(a):
-    """The vmapped alignment-friction run of tests/test_reduced_alignment.py (two Cholesky
-    factorisations per step, one with a matrix right-hand side), its batch of 4 sharded over the devices."""
-    import dataclasses
-
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from jaxsph import reduced as R
-
-    s0, p, st = R.rollers_scene(n=64, f=40.0, h0_oe=50.0, n_periods=4, steps_per_period=40, n_sub=4,
-                                kappa=2e-5, noise=1.0)
-    st = dataclasses.replace(st, contact_friction=True, friction_mode="alignment", noise_mode="heading",
-                             hydrodynamics=True)
-    p = p._replace(friction=jnp.asarray(3.0, p.f.dtype), hydro=jnp.asarray(1.0, p.f.dtype),
-                   inertia=p.inertia * 55, alpha_r=p.alpha_r * 20)
-    batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (4,) + x.shape), p)
-    batch = batch._replace(f=jnp.asarray([10.0, 25.0, 40.0, 60.0], p.f.dtype))
-    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("batch",))
-    batch = jax.device_put(batch, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch")))
-    run = jax.jit(jax.vmap(lambda q: R.simulate(s0, q, st)[0].r))
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        r = jax.block_until_ready(run(batch))
-        times.append(time.perf_counter() - t0)
-    out = dict(devices=len(jax.local_devices()), mode=R._spd_solve_mode() or "batched", run_s=times,
-               finite=bool(np.isfinite(np.asarray(r)).all()))
-    print("RESULT " + json.dumps(out), flush=True)
+         ("2dev_sequential", 2, "sequential"))
 
 
 def _child(a):
-    if a.friction:
-        return _child_friction(a)
     import jax
     import numpy as np
 
-    from jaxsph import reduced as R
     from jaxsph import sweep as S
+    from jaxsph.reduced import solve as RS
+
+    RS.unbatched_cholesky = (lambda: a.cholesky == "sequential")  # before anything is traced
 
     nf, nh = (int(x) for x in a.grid.split("x"))
     cfg = S.SweepConfig(n=a.n, steps_per_period=40, n_sub=10, n_periods=a.steps // 40,
@@ -95,7 +62,7 @@ def _child(a):
         res = run()
         times.append(time.perf_counter() - t0)
     g = nf * nh
-    out = dict(devices=len(jax.local_devices()), mode=R._spd_solve_mode() or "batched", n=a.n, steps=a.steps,
+    out = dict(devices=len(jax.local_devices()), mode=a.cholesky, n=a.n, steps=a.steps,
                n_sub=st.n_sub, grid=[nf, nh], first_call_s=t_first, run_s=times, run_s_min=min(times),
                run_s_median=statistics.median(times), s_per_point_median=statistics.median(times) / g,
                phi_R=np.asarray(res["phi_R"]).tolist(), speed=np.asarray(res["speed"]).tolist(),
@@ -104,12 +71,12 @@ def _child(a):
 
 
 def _spawn(args, devices, mode, timeout):
-    env = dict(os.environ, JAXSPH_SPD_SOLVE=mode, OPENBLAS_NUM_THREADS="1")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     flags = [f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
     if devices > 1:
         flags.append(f"--xla_force_host_platform_device_count={devices}")
     env["XLA_FLAGS"] = " ".join(flags)
-    argv = [sys.executable, os.path.abspath(__file__), "--child"] + args
+    argv = [sys.executable, os.path.abspath(__file__), "--child", "--cholesky", mode] + args
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     try:
@@ -142,11 +109,10 @@ def main():
     ap.add_argument("--hang-timeout", type=float, default=150.0)
     ap.add_argument("--batched-hang-runs", type=int, default=2)
     ap.add_argument("--speed-timeout", type=float, default=600.0)
-    ap.add_argument("--only", default="hang,friction,speed")
+    ap.add_argument("--only", default="hang,speed")
     ap.add_argument("--json", default=None)
-    ap.add_argument("--friction-runs", type=int, default=5)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--friction", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--cholesky", choices=("batched", "sequential"), default="batched", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
         return _child(a)
@@ -162,12 +128,6 @@ def main():
                            sequential_finished=sum(r["status"] == "ok" for r in seq),
                            batched_finished=sum(r["status"] == "ok" for r in bat))
         print(json.dumps(res["hang"], indent=1), flush=True)
-    if "friction" in parts:
-        fr = [_spawn(["--friction"], 2, "sequential", a.hang_timeout) for _ in range(a.friction_runs)]
-        res["friction"] = dict(config="tests/test_reduced_alignment.py _VMAPPED_FRICTION_RUN, batch 4 sharded over "
-                                      "2 host devices, 3 calls per run", runs=fr,
-                               finished=sum(r["status"] == "ok" for r in fr))
-        print(json.dumps(res["friction"], indent=1), flush=True)
     if "speed" in parts:
         args = ["--n", str(a.n), "--steps", str(a.steps), "--grid", a.grid, "--reps", str(a.reps)]
         speed = {}
@@ -180,9 +140,6 @@ def main():
                 r["max_abs_phi_R_diff_vs_1dev_batched"] = _maxdiff(r["phi_R"], ref["phi_R"])
                 r["max_abs_speed_diff_vs_1dev_batched_m_s"] = _maxdiff(r["speed"], ref["speed"])
                 r["time_ratio_vs_1dev_batched"] = r["run_s_median"] / ref["run_s_median"]
-        if speed["2dev_sequential"]["status"] == "ok" and speed["2dev_cg"]["status"] == "ok":
-            res["speedup_2dev_sequential_over_2dev_cg"] = (speed["2dev_cg"]["run_s_median"]
-                                                           / speed["2dev_sequential"]["run_s_median"])
         res["speed"] = speed
     res["load_avg_end"] = os.getloadavg()
     res["finished"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
