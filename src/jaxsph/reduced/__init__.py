@@ -11,9 +11,9 @@ Equations, integrator and terms: docs/model_reduced.md.
 Modules: ``params`` (states, ReducedParams, ReducedStatic, Trajectory, make_params),
 ``pairs`` (the per-step pair pass: forces, dipole-field matrices, pair stiffness),
 ``solve`` (the implicit translation solve), ``rollers`` and ``spinners`` (one step each),
-``terms`` (heading alignment and heading noise as term objects in ``ReducedParams.terms``), ``timestep`` (sub-step bound), ``rollout``
-(simulate, window averages), ``scenes`` (rollers_scene, spinners_scene), ``seq_linalg``
-(unbatched Cholesky for multi-device CPU runs).
+``terms`` (heading alignment and heading noise, term objects in ``ReducedParams.terms``),
+``timestep`` (sub-step bound), ``rollout`` (simulate, window averages), ``scenes``
+(rollers_scene, spinners_scene), ``seq_linalg`` (unbatched Cholesky for multi-device CPU runs).
 """
 
 from jaxsph.reduced.pairs import (PairPass, apply_field, pair_pass, roller_inplane_forces, roller_positions3,
