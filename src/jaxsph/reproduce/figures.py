@@ -45,6 +45,8 @@ def _bond_order(r, radius, cutoff=2.5):
 
 
 def fig2(runs: Runs, out_dir) -> FigureResult:
+    """Spinners (50 Hz) and wires (150 Hz) at 25 Oe: spinning fraction (period-mean |spin| > 1 % of
+    2 pi f) and bond order <cos 2 theta> along the field of pairs closer than 2.5 a, second half."""
     rows, numbers, plots = [], {}, []
     for phase in SPINNER_PHASES:
         run = runs.spinners(phase, FIG2_SPINNER_SETTING)
@@ -83,6 +85,8 @@ def fig2(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig3(runs: Runs, out_dir) -> FigureResult:
+    """Spinner imbalance I = (N+ - N-)/(N+ + N-) per field period at 50 Hz / 25 Oe: mean and
+    spread over the second half, and its histogram."""
     run = runs.spinners("spinners")
     om, _ = _spinner_period_means(run)
     imb = np.asarray(obs.spinner_imbalance(om, threshold=spin_threshold(run.f)))
@@ -105,6 +109,8 @@ def fig3(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig5(runs: Runs, out_dir) -> FigureResult:
+    """Flocking rollers (35 Hz / 50 Oe): phi_R, global polar order and mean speed over the second
+    half; the last frame coloured by direction of motion."""
     run = runs.rollers("flock")
     tr = run.traj
     phi, mean_phi, mean_abs = roller_stats(run)
@@ -124,6 +130,8 @@ def fig5(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig7(runs: Runs, out_dir) -> FigureResult:
+    """Rotational order phi_R(t) and the colloid velocity correlation C(r) of the gas, flock and
+    vortex phases; criteria on the second-half mean of |phi_R|."""
     # criteria on the time mean of |phi_R| (the sweep's phi_R): a flock's phi_R changes sign as
     # flocks form and break, so its signed mean tends to 0 over a long run
     paper = {"gas": ("~0", lambda x: x < 0.1, "mean |phi_R| < 0.1"),
@@ -167,6 +175,9 @@ def _slip_caveats(res) -> str:
 
 
 def fig8(runs: Runs, out_dir) -> FigureResult:
+    """(a) The vortex's azimuthal velocity profile V(r) [m/s] about each frame's centre of mass, of
+    the colloids and of the wall Stokes flow 3 a above the wall; (b) the full-model lone roller's
+    slipping factor V/(w a) at each drive of FIG8_DRIVES, and the smooth sphere's."""
     run = runs.rollers("vortex")
     tr = run.traj
     h = second_half(tr.t.size)
@@ -256,6 +267,9 @@ def eye_spectrum(run) -> dict:
 
 
 def fig10(runs: Runs, out_dir) -> FigureResult:
+    """Spectrum of the vortex eye (colloids' centre of mass) over the second half: peak frequency
+    [Hz] against the paper's 0.22 Hz, its prominence, the eye's rms excursion and the cloud's
+    rotation rate."""
     run = runs.rollers("vortex")
     e = eye_spectrum(run)
     fp, res, prominent, amp, spin = e["f_peak"], e["resolution"], e["prominence"], e["rms"], e["rotation_frequency"]
@@ -286,6 +300,8 @@ SYNC_CRITERIA = {"gas": ("uncorrelated: not synchronised", lambda x: x < 0.1, "c
 
 
 def fig11(runs: Runs, out_dir) -> FigureResult:
+    """Stroboscopic cos(theta) of the moments at the field's zero crossings (second half): band count
+    per phase and the fraction of rollers phase-locked to the field."""
     expected = {"gas": (0, "uniform"), "flock": (2, "two bands"), "vortex": (1, "one band")}
     rows, numbers, data = [], {}, {}
     for phase in runs.roller_phases:
@@ -346,6 +362,8 @@ def fig11(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig4(runs: Runs, out_dir) -> FigureResult:
+    """Full-model lone roller: straightness of the path (max lateral deviation / chord), moment turns
+    per field period and heading error; the fluid velocity around it at the end."""
     run = runs.single_roller(runs.full_roller_setting())
     res = run.res
     rolls = 0.9 <= res["turns_per_period"] <= 1.1 and res["distance"] >= 1.0
@@ -366,6 +384,8 @@ def fig4(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig6(runs: Runs, out_dir) -> FigureResult:
+    """The reduced vortex's fluid field (wall Stokes flow 3 a above the wall): ring-mean azimuthal
+    speed, largest in-plane speed and the fluid's rotational order over the cloud."""
     run = runs.rollers("vortex")
     fl = runs.vortex_flow()
     rows = [Row(f"fluid azimuthal speed {FLOW_HEIGHT:g} a above the wall, ring mean about the centre of mass: peak, "
@@ -388,6 +408,8 @@ def fig6(runs: Runs, out_dir) -> FigureResult:
 
 
 def fig9(runs: Runs, out_dir) -> FigureResult:
+    """(a) Full-model roller: centre height above its rest height against time [a]; (b, c) the
+    vortex's wall Stokes flow: in-plane streamlines and the vertical section through the eye."""
     run = runs.single_roller(runs.full_roller_setting())
     res = run.res
     rest = res["height_rest_over_a"]

@@ -1,4 +1,5 @@
-"""PNG plots of the reproduced figures (matplotlib, Agg): ``figN(..., out_dir) -> file name``."""
+"""PNG plots of the reproduced figures (matplotlib, Agg): ``figN(..., out_dir)`` writes the figure's PNG
+into out_dir and returns its file name (positions in mm or radii, velocities in mm/s, as labelled)."""
 
 from __future__ import annotations
 
