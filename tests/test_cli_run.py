@@ -14,6 +14,10 @@ import pytest
 
 from jaxsph import cli
 from jaxsph import io as jio
+from jaxsph.config import load_config
+from jaxsph.scenes import REGISTRY
+from jaxsph import driver
+import jaxsph
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "taylor_green_2d.toml"
 
@@ -96,8 +100,6 @@ def test_overwrite_and_leftover_rules(tmp_path, capsys):
     first_id = jio.read_output(out)["attrs"]["run_id"]
     # a run that died after renaming its output but before deleting its checkpoint:
     # --resume just tidies up
-    from jaxsph.config import load_config
-    from jaxsph.scenes import REGISTRY
 
     c = load_config(cfg)
     sc = REGISTRY[c.scene_name](**c.scene_kwargs)
@@ -175,8 +177,6 @@ def test_sigterm_swallowed_inside_a_finaliser_still_stops_the_run(monkeypatch):
     import os
     import signal
     import sys
-
-    from jaxsph import driver
 
     dropped = []
     monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
@@ -257,8 +257,6 @@ def test_help_and_version_do_not_import_jax():
 
 
 def test_version_option_prints_the_package_version(capsys):
-    import jaxsph
-
     with pytest.raises(SystemExit) as exc:
         cli.main(["--version"])
     assert exc.value.code == 0

@@ -2,7 +2,7 @@
 (periodic-array drag, sedimentation, confined shear spin, rotating disk and sphere), the rigid
 co-rotation identity behind the torque, angular-momentum drift, and bad colloid input.
 
-Measured numbers are recorded in the ``jaxsph.validation.colloids`` docstring."""
+Measured numbers per resolution: docs/notes/2026-12-24-core-history.md."""
 
 import math
 
@@ -19,6 +19,7 @@ from jaxsph.validation import colloids as vc
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import colloid_cases as cc
 from jaxsph.sph.timestep import time_step_limits
+from jaxsph.cli import main
 
 
 # ----------------------------------------------------------------------------- references
@@ -168,9 +169,8 @@ def test_stokes_drag_sphere_3d():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 7.4 % low at a = 4 dx (R_o = 2.5 a); +3.1 % at a = 3 dx "
-                   "where the lattice sphere holds 1.20 x its volume: the rotational no-slip surface of a "
-                   "lattice sphere sits inside r = a at this resolution")
+@pytest.mark.xfail(strict=True, reason="at a = 4 dx the spherical-Couette torque is more than 5 % low: the "
+                   "rotational no-slip surface of a lattice sphere sits inside r = a at this resolution")
 def test_rotating_sphere_3d():
     """Sphere a = 4 dx spun inside a concentric no-slip sphere R_o = 2.5 a: torque vs
     8 pi mu Omega a^3 R_o^3 / (R_o^3 - a^3) within 5 %."""
@@ -222,8 +222,8 @@ def spin_down(dim, n_steps):
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_angular_momentum_drift_of_a_spin_down(dim):
     """Total angular momentum is not conserved by Morris viscosity (pair forces along v_ij, not r_ij)
-    nor by the body torque taken relative to the rigid motion; the drift is measured (docstring of
-    validation_colloids: a fraction of the angular momentum the body hands to the fluid) and
+    nor by the body torque taken relative to the rigid motion; the drift is measured (a fraction
+    of the angular momentum the body hands to the fluid) and
     asserted only below that transferred amount, i.e. the exchange has the right sign and most
     of the transferred angular momentum is found in the fluid."""
     lost, drift, t, _ = spin_down(dim, 300 if dim == 2 else 150)
@@ -269,8 +269,6 @@ def test_colloid_bad_inputs_each_one_line_error():
     ("taylor_green", "t_end", "-1", "t_end"),
 ])
 def test_validate_bad_case_options_are_one_line_errors(capsys, case, key, value, match):
-    from jaxsph.cli import main
-
     assert main(["validate", case, "--set", f"{key}={value}"]) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and "\n" not in err

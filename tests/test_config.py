@@ -13,6 +13,7 @@ import pytest
 from jaxsph import cli
 from jaxsph.config import parse_config, scene_schema, to_toml
 from jaxsph.errors import ConfigError
+from jaxsph.scenes import REGISTRY
 
 GOOD = """
 [scene]
@@ -80,8 +81,6 @@ def test_missing_config_file(tmp_path, capsys):
 
 
 def test_resolved_config_fills_defaults_and_round_trips():
-    from jaxsph.scenes import REGISTRY
-
     cfg = parse_config(GOOD)
     res = cfg.resolved
     assert set(res) == {"scene", "time", "output"}

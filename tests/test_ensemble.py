@@ -10,6 +10,7 @@ from jaxsph import cli
 from jaxsph import io as jio
 from jaxsph.analysis.ensemble import analyse_run
 from jaxsph.errors import InputError
+from jaxsph.scenes import roller_ensemble
 
 TINY = """
 [scene]
@@ -44,8 +45,6 @@ def _quat_rotate(q, v):
 
 
 def test_ensemble_analysis_matches_a_direct_computation(tiny_run):
-    from jaxsph.scenes import roller_ensemble
-
     s = analyse_run(tiny_run, skip_periods=0.2)
     d = jio.read_output(tiny_run)
     col = d["colloids"]

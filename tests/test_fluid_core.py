@@ -10,6 +10,9 @@ from jaxsph.sph import neighbors
 from jaxsph import scenes
 from jaxsph.sph.integrate import Simulator, make_rollout
 from jaxsph.sph.timestep import time_step_limits
+from jaxsph.errors import ConfigError
+from jaxsph.sph.timestep import choose_dt
+from jaxsph.sph.fluid import conserve_volume
 
 
 def _momentum(state):
@@ -97,9 +100,6 @@ def test_vmap_over_viscosity_equals_separate_runs():
 
 
 def test_user_dt_above_limit_is_refused():
-    from jaxsph.errors import ConfigError
-    from jaxsph.sph.timestep import choose_dt
-
     sc = scenes.taylor_green(n=16)
     lim = time_step_limits(sc.state, sc.params, sc.static)
     with pytest.raises(ConfigError, match="exceeds the stable step"):
@@ -116,7 +116,6 @@ def _sph_volume(state, nf):
 def test_conserve_volume_rescales_all_densities_by_one_factor(x64):
     """fluid.conserve_volume: sum m / rho comes back to its old value, and every density is
     changed by the same relative amount (so the local pressure differences are not reshaped)."""
-    from jaxsph.sph.fluid import conserve_volume
 
     rng = np.random.default_rng(3)
     mass = jnp.asarray(rng.uniform(0.5, 1.5, 500))

@@ -8,6 +8,8 @@ shifting beta = 0.5; hydrostatic tank 30 particles deep (2D), 10 deep (3D; measu
 import pytest
 
 from jaxsph import validation
+from jaxsph import scenes
+from jaxsph.cli import main
 
 
 @pytest.mark.parametrize("case", ["poiseuille", "couette"])
@@ -28,8 +30,6 @@ def test_channel_startup_3d(case):
 def test_channel_metric_detects_wrong_viscosity():
     """Guard: the SPH profile at nu is > 2 % of u_max away from the series at 1.1 nu."""
     import numpy as np
-
-    from jaxsph import scenes
 
     sc = scenes.poiseuille(dim=2)
     (st, _), = validation.run_to_times(sc, (0.1125,))[0]
@@ -71,8 +71,6 @@ def test_hydrostatic_tank_3d():
 def test_validate_cli_json(capsys):
     import json
 
-    from jaxsph.cli import main
-
     rc = main(["validate", "couette", "--set", "n=12", "--set", "times=0.0225,0.045,0.1125", "--json"])
     cap = capsys.readouterr()
     out = json.loads(cap.out)
@@ -84,16 +82,12 @@ def test_validate_cli_json(capsys):
 
 
 def test_validate_cli_quiet_has_no_progress_bar(capsys):
-    from jaxsph.cli import main
-
     main(["validate", "couette", "--set", "n=12", "--set", "times=0.0225", "--json", "--quiet"])
     cap = capsys.readouterr()
     assert cap.err == "" and '"case": "couette"' in cap.out
 
 
 def test_validate_cli_bad_option(capsys):
-    from jaxsph.cli import main
-
     assert main(["validate", "couette", "--set", "viscosity=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "viscosity" in err[0]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxsph.sph.kernels import KERNELS, grad_w, w
+from jaxsph.sph.kernels import get_kernel
 
 # (kernel, h/dx) at which the lattice sum is within 1e-3 of one; Wendland C2 needs a wider
 # support than the splines to sample its normalisation that well.
@@ -62,7 +63,5 @@ def test_gradient_symmetry_and_finite_differences(name, dim, x64):
 
 
 def test_unknown_kernel_is_a_clear_error():
-    from jaxsph.sph.kernels import get_kernel
-
     with pytest.raises(ValueError, match="allowed: cubic, quintic, wendland_c2"):
         get_kernel("gaussian")

@@ -13,6 +13,7 @@ import scipy.io
 
 from jaxsph.analysis import piv
 from jaxsph.errors import InputError
+from jaxsph.analysis import observe
 
 NX, NY = 6, 4
 M_PER_PX = 2.5e-6  # m/px
@@ -464,8 +465,6 @@ def lamb_oseen_field(xc=0.13e-3, yc=-0.08e-3, gamma=2e-6, core=0.4e-3, n=41, T=3
 
 
 def test_find_vortex_centre_and_field_profile():
-    from jaxsph.analysis import observe
-
     f, (xc, yc), Vtrue = lamb_oseen_field()
     h = f.x[1] - f.x[0]
     cx, cy, W = observe.find_vortex_centre(f, core_radius=0.3e-3)
@@ -481,8 +480,6 @@ def test_find_vortex_centre_and_field_profile():
 def test_particle_observation_operators_solid_body():
     import jax
     import jax.numpy as jnp
-
-    from jaxsph.analysis import observe
 
     rng = np.random.default_rng(1)
     W = 3.0  # 1/s

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from jaxsph import io as jio
+from jaxsph import cli
 
 # 256 particles, 2000 steps (~3 s of stepping on 2 cores): long enough to be caught mid-run.
 CFG = """
@@ -115,8 +116,6 @@ def test_resume_matches_uninterrupted_run(runs):
 
 
 def test_resume_of_complete_run_is_a_no_op(runs, capsys):
-    from jaxsph import cli
-
     d, _, _ = runs
     before = (d / "ref.h5").stat().st_mtime_ns
     rc = cli.main(["run", str(d / "cfg.toml"), "--out", str(d / "ref.h5"), "--resume"])

@@ -13,6 +13,8 @@ from jaxsph.validation import colloids as validation_colloids
 from jaxsph.errors import ConfigError
 from jaxsph.scenes.colloid_cases import colloid_box
 from jaxsph.sph.timestep import time_step_limits
+from jaxsph.sph.fluid import tait_pressure
+from jaxsph.scenes.colloid_cases import rotating_sphere
 
 
 def _sim(sc, **kw):
@@ -153,9 +155,6 @@ def test_conserve_volume_stops_the_mean_pressure_rise_around_a_spun_disk():
     stays within 1e-6 (float32) and the mean pressure within 2e-5 rho0 c0^2, and the torque on
     the disk, which a uniform pressure does not change, is the same within 0.5 % (measured 0.04 %)."""
     import dataclasses
-
-    from jaxsph.sph.fluid import tait_pressure
-    from jaxsph.scenes.colloid_cases import rotating_sphere
 
     out = {}
     for on in (False, True):

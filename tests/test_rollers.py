@@ -15,6 +15,12 @@ from jaxsph.sph import neighbors, timestep
 from jaxsph import validation
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import roller_cases
+from jaxsph.driver import colloids_outside_walls
+from jaxsph.scenes import colloid_cases
+from jaxsph.validation.colloids import advance_recorded
+from jaxsph.validation.rollers import (analyse_roller, initial_hydro_force, pair_closest_approach, roller_dt,
+                                      unwrap_track, wall_rolling_reference)
+from jaxsph.sph import state as S
 
 
 # ----------------------------------------------------------------------------- contact
@@ -52,8 +58,6 @@ def test_lid_contact_mirrors_the_wall_push_and_is_minus_gradient_of_energy():
 
 
 def test_run_stops_naming_a_colloid_outside_the_wall_and_lid():
-    from jaxsph.driver import colloids_outside_walls
-
     lid = contact.make_wall(0.5, 3.0, z_top=6.5)
     R = np.array([[0.0, 0.0, 1.6], [1.0, 2.0, 3.5]])
     assert colloids_outside_walls(R, lid) == "" and colloids_outside_walls(R, None) == ""
@@ -209,7 +213,6 @@ def test_contact_without_lubrication_has_finite_gradients():
 def test_roller_displacement_gradients_match_finite_differences(x64):
     """d(displacement along the heading after 100 steps)/d(B0, nu), coarse 3D roller
     (a = 2 dx, 4 x 4 x 2.5 a box: 704 particles), float64, against central differences."""
-    from jaxsph.validation.rollers import roller_dt
 
     sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype="float64")
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
@@ -241,10 +244,9 @@ def test_roller_displacement_gradients_match_finite_differences(x64):
 # ----------------------------------------------------------------------------- physics (slow)
 @pytest.mark.slow
 def test_single_roller_rolls_along_a_straight_line():
-    """~5 CPU-minutes (3 periods, 4050 particles). Measured with the default gap model (film over
-    the whole gap region, h_res = a): 1.07 turns/period, lateral deviation 0.14 %, travel 1.14 a
-    along a Omega x z; slip V/(Omega a) = 0.078 is only reported (first-version film: 1.04,
-    1.4 %, 0.63 a, 0.045)."""
+    """~5 CPU-minutes (3 periods, 4050 particles). With the default gap model (film over the
+    whole gap region, h_res = a) the lone roller turns over once per period and rolls along a
+    straight line, never tunnelling through the contact; the slip is only reported."""
     res = validation.CASES["single_roller"]()
     assert res["rolls"], res
     assert res["lateral_deviation"] < 0.05, res
@@ -253,12 +255,11 @@ def test_single_roller_rolls_along_a_straight_line():
 
 @pytest.mark.slow
 def test_wall_rolling_speed_at_the_rest_gap_matches_stokes_theory():
-    """~2.5-5 CPU-minutes (two runs of 11,664 particles, 288 steps; 141 s measured). A mirror pair of spheres spun at
-    -/+ Omega about y, held at delta = 0.1 a (the roller's rest gap 0.096 a), free along the
-    wall: U / (Omega a) against the exact Stokes value 0.0523 within 10 % (a = 3 dx: the
-    member sphere's drag is ~8 % off in the bulk, and the gap holds 4-7 particles that come
-    and go). Measured with the default gap model (leading-log inner region, h_res = a): 0.0534
-    (+2 %); the first version's film up to h_res = dx gave 0.013 (-75 %), the SPH alone -0.057."""
+    """~2.5-5 CPU-minutes (two runs of 11,664 particles, 288 steps). A mirror pair of spheres spun
+    at -/+ Omega about y, held at delta = 0.1 a (the roller's rest gap 0.096 a), free along the
+    wall: U / (Omega a) against the exact Stokes value 0.0523 within 10 % with the default gap
+    model (film over the whole inner region, h_res = a), and a film only up to h_res = dx fails
+    the case (numbers: docs/notes/2026-12-24-roller-validation-runs.md)."""
     res = validation.CASES["wall_rolling"]()
     assert res["passed"], res
     old = validation.CASES["wall_rolling"](h_res=1 / 3)
@@ -266,8 +267,6 @@ def test_wall_rolling_speed_at_the_rest_gap_matches_stokes_theory():
 
 
 def test_lubrication_film_in_2d_is_refused():
-    from jaxsph.scenes import colloid_cases
-
     sc = colloid_cases.colloid_box(dim=2, n=16, radius=0.2, centres=((0.5, 0.5),), velocities=((0.0, 0.0),))
     ext = sc.ext._replace(wall=contact.make_wall(0.0, 1.0, h_res=0.1, lubrication=True))
     with pytest.raises(ConfigError, match="3D only") as e:
@@ -326,7 +325,6 @@ def test_stokes_model_tends_to_the_leading_log_film_for_thin_films():
 def test_wall_rolling_scene_holds_the_height_and_rolls_forward():
     """Per-axis translation flags: a spun sphere held at its height moves along a Omega x z only
     (a = 2 dx, 40 steps); its spin stays at the prescribed value."""
-    from jaxsph.validation.colloids import advance_recorded
 
     sc = roller_cases.wall_rolling(n_radius=2, box_x=4.0, box_y=4.0, box_z=3.0, pair=False)
     assert sc.bodies.free_trans.shape == (1, 3)
@@ -465,7 +463,6 @@ def test_roller_track_is_unwrapped_across_the_periodic_cell():
     """A roller moving at constant velocity through a 6 x 5 periodic cell: the wrapped record
     (positions modulo the box) is made continuous again, so the chord, speed and straightness of
     analyse_roller see the real path (a wrapped track had a ~2x lateral deviation)."""
-    from jaxsph.validation.rollers import analyse_roller, unwrap_track
 
     box = (6.0, 5.0, 12.0)
     t = np.linspace(0.0, 4.0, 401)
@@ -486,7 +483,6 @@ def test_roller_speed_is_reported_period_by_period():
     """A roller that speeds up at each period boundary (speed k + 1 in period k, along x): the
     per-period speeds over w a are (k + 1) / (2 pi) (period 1, a = 1), and the windowed speed from
     period 1 on is their mean; a slip that is still drifting shows in the list."""
-    from jaxsph.validation.rollers import analyse_roller
 
     t = np.linspace(0.0, 4.0, 801)
     x = np.where(t < 1, t, 0.0)
@@ -512,7 +508,6 @@ def test_pair_closest_approach_uses_the_minimum_image_and_flags_a_met_pair():
     a 10-wide cell), running opposite ways along x in a 6-wide cell, meet head on at t = 1.5:
     the closest approach is 1.5 a (minimum image), and the report row says the pair met."""
     from jaxsph.reproduce import _slip_caveats
-    from jaxsph.validation.rollers import pair_closest_approach
 
     t = np.linspace(0.0, 3.0, 3001)
     box = (6.0, 10.0, 5.0)
@@ -536,7 +531,6 @@ def test_wall_rolling_reference_adds_the_contact_friction_that_friction_forces_e
     8 pi mu a^3) are the resistances that friction_forces exerts on a held sphere (load factor 1):
     spun at Omega y (force along +x, torque against the spin) or translated at U x (force against
     U, torque along +y)."""
-    from jaxsph.validation.rollers import wall_rolling_reference
 
     zeta, mu, a, gap = 0.83, 1.3, 1.0, 0.1
     wall = contact.make_wall(0.0, 0.0, h_res=1.0, lubrication="film", friction=zeta, friction_height=a * (1 + gap),
@@ -567,7 +561,6 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
     np.testing.assert_allclose(m[1], m[0] * [-1.0, -1.0, 1.0], rtol=1e-6)
     np.testing.assert_allclose(m[0], np.asarray(one.bodies.moment_body, np.float64)[0], rtol=1e-6)
     assert two.static.n_colloid == 2 * one.static.n_colloid and two.static.n_fluid == 2 * one.static.n_fluid
-    from jaxsph.sph import state as S
 
     P = two.state.sim.particles
     r = np.asarray(P.r, np.float64)[np.asarray(P.kind) == S.FLUID]
@@ -578,7 +571,6 @@ def test_single_roller_pair_is_the_lone_roller_and_its_image_turned_about_z():
 
 def _initial_hydro_force_z(sc):
     """Vertical SPH force on each colloid of a scene's initial state."""
-    from jaxsph.validation.rollers import initial_hydro_force
 
     return initial_hydro_force(sc)[:, 2]
 

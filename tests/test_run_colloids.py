@@ -5,6 +5,10 @@ import pytest
 
 from jaxsph import cli
 from jaxsph import io as jio
+from jaxsph.colloids import rigid
+from jaxsph.scenes import sedimentation
+from jaxsph.config import load_config
+from jaxsph import driver
 
 SED = """
 [scene]
@@ -28,8 +32,6 @@ def _cfg(tmp_path, t_end=0.6, dt="dt = 0.01", name="sed.toml"):
 
 def _direct(n_steps, dt, chunk):
     """The same scene stepped by rigid.CoupledSimulator directly, in the driver's chunks."""
-    from jaxsph.colloids import rigid
-    from jaxsph.scenes import sedimentation
 
     sc = sedimentation(n_radius=3, box_ratio=6.0)
     sim = rigid.CoupledSimulator(sc.static, sc.bodies, sc.params, sc.ext, dt)
@@ -106,8 +108,6 @@ def test_colloid_scene_bad_option_exit_2(tmp_path, capsys, key, value, match):
 def test_bundled_colloid_examples_are_valid_configs(name, scene):
     from pathlib import Path
 
-    from jaxsph.config import load_config
-
     cfg = load_config(Path(__file__).resolve().parents[1] / "examples" / name)
     assert cfg.scene_name == scene
     assert cfg.t_end > 0
@@ -169,8 +169,6 @@ def test_resume_with_force_dt_goes_past_an_in_run_limit(tmp_path, monkeypatch, c
     --force-dt: the checks stay off from the checkpoint, the output says from which step, and
     the physics is that of the uninterrupted run (the checks do not touch the state)."""
     import h5py
-
-    from jaxsph import driver
 
     cfg = _cfg(tmp_path)
     assert cli.main(["run", str(cfg), "--out", str(tmp_path / "ref.h5"), "--quiet"]) == 0
