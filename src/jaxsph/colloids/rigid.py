@@ -589,7 +589,7 @@ def total_momentum(cs: CoupledState, static: Static, bodies: Bodies):
 def total_angular_momentum(cs: CoupledState, static: Static, bodies: Bodies, origin=None):
     """Fluid sum m (r - o) x v + colloids M (R - o) x V + I Omega about ``origin`` (default: the box
     centre), lever arms minimum-imaged; 2D the z component, 3D a 3-vector. Not conserved exactly:
-    Morris viscous pair forces lie along v_ij, not r_ij (see ``validation_colloids``)."""
+    Morris viscous pair forces lie along v_ij, not r_ij (see ``validation.colloids``)."""
     P = cs.sim.particles
     fl = static.fluid_slice
     box = jnp.asarray(static.box, P.r.dtype)

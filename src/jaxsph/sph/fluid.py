@@ -16,8 +16,7 @@ Equations (paper eqs. 1-3), for fluid particle i with neighbours j:
 * Optional volume conservation (``Static.conserve_volume``, for a fluid that fills a closed box):
   all densities are rescaled by one factor each step so that sum_i m_i / rho_i stays fixed
   (``conserve_volume``). The continuity equation alone lets it drift wherever the particle
-  concentration is not uniform: -0.55 % in 300 steps of a stirred periodic box, and the mean
-  pressure around a disk spun in a closed Couette cell rises to 2.4e-4 rho0 c0^2 in 0.4 R_o^2 / nu.
+  concentration is not uniform (next to bodies and walls), and the mean pressure with it.
 
 Both pair terms are antisymmetric in (i, j), so fluid-fluid interactions conserve linear
 momentum exactly (up to round-off). Wall particles enter as neighbours j with the pressure,

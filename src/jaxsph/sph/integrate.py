@@ -14,7 +14,7 @@ With a_n stored in the state from the previous force evaluation:
 
 The pressure must come from the *updated* density: evaluating D and A at the same old
 density in one pass makes the acoustic (rho, v) oscillation grow every step (it is then
-forward Euler for that pair), which we saw blow up the Taylor-Green vortex at t ~ 0.2.
+forward Euler for that pair); the Taylor-Green vortex then blows up by t ~ 0.2.
 The viscous term sees the mid-step velocity (first-order in dt for that term only).
 
 Each half kick changes the total momentum by dt/2 sum_i m_i a_i, which is zero for the
