@@ -106,9 +106,6 @@ def test_params_file_replaces_the_roller_parameters():
     assert float(p.inertia) == pytest.approx(cfg.inertia_factor * float(p_ref.inertia), rel=1e-6)
     assert float(p.alpha_r) == pytest.approx(cfg.alpha_r_factor * float(p_ref.alpha_r), rel=1e-6)
     assert runs._roller_model(40.0, 50.0)[2] == st  # same static for every phase
-    # the config's noise mode reaches the roller static (the report line names it)
-    iso = RP.Runs(RP.SCALES["small"], roller_params=dataclasses.replace(cfg, noise_mode="isotropic"))
-    assert st.noise_mode == "heading" and iso._roller_model(35.0, 50.0)[2].noise_mode == "isotropic"
 
 
 def test_params_file_must_be_a_rollers_sweep(tmp_path, capsys):

@@ -47,7 +47,7 @@ def _bond_order(r, radius, cutoff=2.5):
 def fig2(runs: Runs, out_dir) -> FigureResult:
     """Spinners (50 Hz) and wires (150 Hz) at 25 Oe: spinning fraction (period-mean |spin| > 1 % of
     2 pi f) and bond order <cos 2 theta> along the field of pairs closer than 2.5 a, second half."""
-    rows, numbers, plots = [], {}, []
+    rows, numbers, panels = [], {}, []
     for phase in SPINNER_PHASES:
         run = runs.spinners(phase, FIG2_SPINNER_SETTING)
         om, rp = _spinner_period_means(run)
@@ -69,9 +69,9 @@ def fig2(runs: Runs, out_dir) -> FigureResult:
                             f"{s_bond:.2f} ({bonds:.2f} bonds/particle), spinning {frac:.2f}", MODEL_REDUCED,
                             verdict(run, s_bond > 0.5 and bonds > 1.0 and frac < 0.1,
                                      "criterion: order > 0.5, > 1 bond/particle, spinning < 0.1")))
-        plots.append((phase, run, om, rp))
+        panels.append((phase, run, om, rp))
     numbers["setting"] = dict(FIG2_SPINNER_SETTING)
-    img = plots.fig2(plots, out_dir)
+    img = plots.fig2(panels, out_dir)
     return FigureResult("fig2", "2D spinners and wires", rows, [img], numbers=numbers, notes=[
         "The paper's Fig. 2 shows the fluid flow (PIV and SPH); the reduced model has no fluid, so only "
         "the particle structures and spins are compared.",

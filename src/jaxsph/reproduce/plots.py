@@ -29,10 +29,10 @@ def _save(fig, out_dir, name):
     return name
 
 
-def fig2(plots, out_dir):
+def fig2(panels, out_dir):
     plt = _plt()
-    fig, axes = plt.subplots(1, len(plots), figsize=(4.5 * len(plots), 4.2), squeeze=False)
-    for ax, (phase, run, om, rp) in zip(axes[0], plots):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4.2), squeeze=False)
+    for ax, (phase, run, om, rp) in zip(axes[0], panels):
         spin = om[-1]
         thr = spin_threshold(run.f)
         col = np.where(spin < -thr, "tab:red", np.where(spin > thr, "tab:blue", "0.6"))

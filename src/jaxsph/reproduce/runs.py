@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsph import reduced as R
+from jaxsph import reduced
 from jaxsph import sweep, units
 from jaxsph.errors import UnstableRunError
 from jaxsph.reproduce.flow import vortex_flow
@@ -216,26 +216,26 @@ class Runs:
         if kind == "rollers" and self.roller_params is not None:
             build = lambda ff, hh: self._roller_model(ff, hh)
         elif kind == "rollers":
-            build = lambda ff, hh: R.rollers_scene(sc.rollers_n, f=ff, h0_oe=hh, n_periods=sc.rollers_periods,
-                                                    steps_per_period=sc.steps_per_period, seed=self.seed)
+            build = lambda ff, hh: reduced.rollers_scene(sc.rollers_n, f=ff, h0_oe=hh, n_periods=sc.rollers_periods,
+                                                          steps_per_period=sc.steps_per_period, seed=self.seed)
         else:
             every = sc.spinner_steps_per_period // sc.spinner_frames_per_period
             scene_kw = dict(setting or {})
             drag = scene_kw.pop("alpha_r_factor", 1.0)
 
             def build(ff, hh):
-                s0, p, st = R.spinners_scene(sc.spinners_n, f=ff, h0_oe=hh, n_periods=sc.spinners_periods,
-                                             steps_per_period=sc.spinner_steps_per_period, record_every=every,
-                                             seed=self.seed, **scene_kw)
+                s0, p, st = reduced.spinners_scene(sc.spinners_n, f=ff, h0_oe=hh, n_periods=sc.spinners_periods,
+                                                   steps_per_period=sc.spinner_steps_per_period, record_every=every,
+                                                   seed=self.seed, **scene_kw)
                 return s0, p._replace(alpha_r=p.alpha_r * drag), st
         s0, p, st = build(f, h0)
         # one n_sub for every phase of this kind (one compilation; resolves the fastest one)
-        n_sub = max(R.required_n_sub(p, st, ff, units.oe_to_tesla(hh)) for ff, hh in table.values())
+        n_sub = max(reduced.required_n_sub(p, st, ff, units.oe_to_tesla(hh)) for ff, hh in table.values())
         st = dataclasses.replace(st, n_sub=max(st.n_sub, n_sub))
         label = f"reduced {kind} '{phase}' ({f:g} Hz, {h0:g} Oe)"
         self.say(f"{label}: {st.n} colloids, {st.n_steps // st.steps_per_period} periods in one compiled scan ...")
         t0 = time.perf_counter()
-        _, traj = R.simulate_jit(s0, p, st)
+        _, traj = reduced.simulate_jit(s0, p, st)
         traj = jax.tree_util.tree_map(np.asarray, traj)
         wall = time.perf_counter() - t0
         self.say(f"{label}: done in {wall:.0f} s (compilation included)")
