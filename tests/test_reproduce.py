@@ -160,7 +160,7 @@ def heading_220(tmp_path_factory):
 @pytest.mark.slow
 def test_fig7_gas_flock_vortex_with_heading_alignment_220(heading_220):
     """All three phi_R criteria met with 220 rollers. Measured (seed 0, 800 periods): mean |phi_R| =
-    0.065 / 0.140 / 0.951 (gas at 30 Hz; with the gas of [phases] before, 10 Hz: 0.077 / 0.118 / 0.952). With 48 rollers (`reproduce fig7 --params`, small scale) the gas reads
+    0.065 / 0.140 / 0.951 (gas at 30 Hz). With 48 rollers (`reproduce fig7 --params`, small scale) the gas reads
     0.108-0.119 for seeds 0-3 (criterion < 0.1): independent random headings alone give
     E|phi_R| = 1/sqrt(pi N) = 0.081 at N = 48 (0.038 at 220), so the small scale is too close to
     its noise floor for the gas criterion; its flock (0.13-0.21) and vortex (0.81-0.91) are met."""
@@ -172,7 +172,7 @@ def test_fig7_gas_flock_vortex_with_heading_alignment_220(heading_220):
 @pytest.mark.slow
 def test_fig11_vortex_one_locked_band_220(heading_220):
     """The vortex's stroboscopic cos(theta) is one band (measured: dense bins -0.85 ... -0.65, 400
-    frames, 81 % of the rollers phase-locked; 86 % when the gas at 10 Hz set 7 sub-steps, not 3)."""
+    frames, 81 % of the rollers phase-locked)."""
     num = heading_220["fig11"].numbers["vortex"]
     assert num["frames"] == 400 and num["bands"] == 1 and num["locked_fraction"] > 0.7, num
 
@@ -181,7 +181,7 @@ def test_fig11_vortex_one_locked_band_220(heading_220):
 def test_fig11_gas_uncorrelated_vortex_synchronised_220(heading_220):
     """The paper's gas is uncorrelated with the field and its vortex one synchronised band: at 30 Hz
     no gas roller is phase-locked (measured 0 %; a lone roller there is chaotic), at 60 Hz most
-    vortex rollers are (81 %). At 10 Hz, the gas of [phases] before, every roller was locked."""
+    vortex rollers are (81 %). At 10 Hz every roller is locked."""
     num, rows = heading_220["fig11"].numbers, heading_220["fig11"].rows
     assert num["gas"]["locked_fraction"] < 0.1 and num["vortex"]["locked_fraction"] > 0.5, num
     sync = [r.verdict for r in rows if r.quantity.startswith("rollers phase-locked") and r.verdict]
