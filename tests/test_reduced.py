@@ -110,7 +110,7 @@ def test_checkpointed_gradient_equals_plain(x64):
     st_ck = R.ReducedStatic(**{**st.__dict__, "checkpoint": True})
     g1 = _grad_loss(p, s0, st)
     g2 = _grad_loss(p, s0, st_ck)
-    for a, b in zip(g1, g2):
+    for a, b in zip(jax.tree_util.tree_leaves(g1), jax.tree_util.tree_leaves(g2), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=0)
 
 
@@ -137,7 +137,7 @@ def test_grad_of_vmapped_loss_equals_per_member_grads(x64):
     g_b = jax.jit(jax.grad(lambda q: jnp.sum(jax.vmap(_loss, in_axes=(0, None, None))(q, s0, st))))(pb)
     for k, pk in enumerate((p, p2)):
         gk = _grad_loss(pk, s0, st)
-        for a, b in zip(gk, g_b):
+        for a, b in zip(jax.tree_util.tree_leaves(gk), jax.tree_util.tree_leaves(g_b), strict=True):
             np.testing.assert_allclose(np.asarray(b[k]), np.asarray(a), rtol=1e-9, atol=0)
 
 
