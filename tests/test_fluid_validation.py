@@ -45,25 +45,25 @@ def test_channel_metric_detects_wrong_viscosity():
 
 
 def test_taylor_green_decay():
-    res = validation.taylor_green(n=50, re=100.0, t_end=1.0)
+    res = validation.fluid.taylor_green(n=50, re=100.0, t_end=1.0)
     assert res["error"] < 0.02, res
 
 
 def test_taylor_green_decay_with_conserved_volume():
     """The same case with Static.conserve_volume (the plain run's mean density rises 1.4 % by
     t = 1; here it stays put): still within the 2 % tolerance (measured 1.4 %, plain 0.3 %)."""
-    res = validation.taylor_green(n=50, re=100.0, t_end=1.0, conserve_volume=True)
+    res = validation.fluid.taylor_green(n=50, re=100.0, t_end=1.0, conserve_volume=True)
     assert res["error"] < 0.02, res
 
 
 def test_hydrostatic_tank_2d():
-    res = validation.hydrostatic(dim=2, n=30)
+    res = validation.fluid.hydrostatic(dim=2, n=30)
     assert res["error"] < 0.01, res  # every fluid particle, corners and surface included
     assert res["spurious_speed"] < 1e-3, res
 
 
 def test_hydrostatic_tank_3d():
-    res = validation.hydrostatic(dim=3, n=10)
+    res = validation.fluid.hydrostatic(dim=3, n=10)
     assert res["error"] < 0.01, res
     assert res["spurious_speed"] < 1e-3, res
 
