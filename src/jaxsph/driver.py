@@ -60,7 +60,7 @@ import numpy as np
 
 from jaxsph import __version__
 from jaxsph import io as jio
-from jaxsph.config import RunConfig, load_config
+from jaxsph.config import RunConfig, load_config, run_scenes
 from jaxsph.errors import ConfigError, InputError, UnstableRunError
 
 # The SPH and colloid modules (jaxsph.sph, jaxsph.colloids; they load jax-md, ~10 s on a busy
@@ -136,8 +136,6 @@ def _stop_if_signalled():
 
 
 def _build_scene(cfg: RunConfig):
-    from jaxsph.config import run_scenes
-
     return run_scenes()[cfg.scene_name](**cfg.scene_kwargs)
 
 
