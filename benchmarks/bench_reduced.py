@@ -14,7 +14,7 @@ Compile time is always reported apart from run time.
   loss = mean over an ensemble of W windows (independent initial states) of the
   mean squared velocity over the last quarter of each window, ``jax.checkpoint`` per chunk
   of ``--chunk`` steps and per step (``checkpoint_steps``, keeping each step's Cholesky
-  factor; ``--no-step-remat``: per chunk only, as calibration.py runs); the windows run one after the
+  factor; ``--no-step-remat``: per chunk only, as jaxsph.calibration runs); the windows run one after the
   other (``lax.map``; ``--ensemble-mode vmap`` batches them, which on CPU was ~3x slower
   per window at N = 220). "Through 10^4 steps" is read two ways: ``total``: W windows x
   (10^4 / W) steps = 10^4 steps in all (measured with the default ``--total-steps``); ``each``:

@@ -437,7 +437,7 @@ def _spinner_phase(f, seed, start, n=48, periods=100, spp=320, fpp=8):
 
 @pytest.mark.slow
 def test_spinners_at_50_hz_and_wires_at_150_hz():
-    """Issue 5 at the stated setting (48 spinners, 25 Oe, 100 periods, 320 steps per period,
+    """At the stated setting (48 spinners, 25 Oe, 100 periods, 320 steps per period,
     moments started along +x). Measured (seeds 0 / 1): 50 Hz spin 1.000 / 1.000, 2.04 / 1.83
     bonds (spinners in clusters); 150 Hz spin 0.000, bond order 0.81 / 0.95, 1.46 / 1.38 bonds,
     <cos 2 phi> = 1.00 (chains along the field). From random moments the 150 Hz chains bind
@@ -663,7 +663,7 @@ def test_lone_roller_stroboscopic_bands_match_the_pendulum(x64, lam, w_tau, n_ba
     heading setting's 60, 40 and 30 Hz (50 Oe) the model's integrator (sub-stepped exponential Euler
     + Rodrigues turns) and an independent RK4 of the pendulum, from the same 16 starts, agree:
     one rolling band (cos(theta) = -0.50 at the zero crossing), two coexisting swinging states
-    (-1.00, -0.35) and a chaotic roller with no start locked (benchmarks/roller_strobe_map.py)."""
+    (-1.00, -0.35) and a chaotic roller with no start locked (experiments/rollers/roller_strobe_map.py)."""
     f, n_periods, n_starts = 40.0, 120, 16
     s0, p, st = _lone_roller(lam, w_tau, f, n_periods, n_sub=10)
     w = 2 * math.pi * f
@@ -687,7 +687,7 @@ def test_uncoupled_heading_flock_keeps_the_lone_rollers_states(x64):
     (trap, steric repulsion, heading noise, heading alignment and self-alignment, all turns about
     the wall normal or in-plane forces) may change a moment's vertical dynamics: every roller
     must lock into one of the lone roller's two 40 Hz / 50 Oe states, cos(theta) = -1.00 and
-    -0.35 at the zero crossing (test above; benchmarks/roller_flock_bands.py). A heading turn
+    -0.35 at the zero crossing (test above; experiments/rollers/roller_flock_bands.py). A heading turn
     that left the angular velocity behind, or a noise with a vertical part, would smear them."""
     import dataclasses
     import os

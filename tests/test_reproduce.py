@@ -137,7 +137,7 @@ def _verdicts(out_dir, fig):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="reduced model, Table II values, small scale (48 rollers, 800 periods): "
                    "signed phi_R = -0.013 (gas, 20 Hz), +0.043 (flock, 35 Hz), +0.000 (vortex, 40 Hz), all 50 Oe; "
-                   "paper ~0 / ~0.24 / ~1 (see jaxsph.reduced, 'Known limits')")
+                   "paper ~0 / ~0.24 / ~1 (see docs/notes/2026-12-24-reduced-roller-measurements.md)")
 def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     RP.reproduce("fig7", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig7")

@@ -596,7 +596,7 @@ def test_pressure_closure_gives_a_buoyancy_that_does_not_depend_on_the_depth():
     so the force depends on the depth of the lid (3 dx: 0.36 and 0.61 rho g V at 5 a and 3 a); with it the
     force is the same at both depths and 85 % of rho g V in this 4 x 4 a cell (the gap's share of the
     pressure gradient is what is left, so it stays below rho g V; 69 % at 2 dx, 90 % at 4 dx:
-    benchmarks/roller_pressure_closure.py)."""
+    experiments/rollers/roller_pressure_closure.py)."""
     rho_g_v = 4.0 / 3.0 * math.pi
     kw = dict(n_radius=3, box_x=4.0, box_y=4.0, heading=0.0)
     plain = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, **kw))[0] for bz in (3.0, 5.0)}

@@ -1,10 +1,10 @@
-"""Spinner imbalance I = (N+ - N-)/(N+ + N-) of the reduced 2D spinners (issue 5, fig3).
+"""Spinner imbalance I = (N+ - N-)/(N+ + N-) of the reduced 2D spinners (fig3).
 
 The ensemble mean of I vanishes by mirror symmetry (y -> -y maps clockwise onto
 counter-clockwise spinning; the field is along x). Here: the model keeps that symmetry exactly,
 and the mechanism that makes a single run's time mean converge slowly -- touching spinners
 lock to co-rotation, so a cluster spins as one, and I counts clusters rather than particles
-(benchmarks/spinner_imbalance.py measures it).
+(experiments/spinners/spinner_imbalance.py measures it).
 """
 
 import math
@@ -47,7 +47,7 @@ def test_touching_spinners_lock_to_co_rotation():
     and moment angles) end up co-rotating at one turn per period, or fly apart; none keeps
     counter-rotating (measured: 15 of 16 starts co-rotate after 60 periods, 1 separates;
     started co-rotating, 16 of 16 co-rotate, half of them having swapped sense;
-    ``benchmarks/spinner_imbalance.py pair``). The 6 starts here (30 periods): all 6 stay bound
+    ``experiments/spinners/spinner_imbalance.py pair``). The 6 starts here (30 periods): all 6 stay bound
     (centres 1.01 x 2a apart) and co-rotate at 0.9999 turns per period; the assertion
     allows one of them to fly apart, as 1 of the benchmark's 16 did."""
     f, periods, n_start, fpp = 50.0, 30, 6, 8

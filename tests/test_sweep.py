@@ -171,10 +171,10 @@ def test_rollers_phase_order_heading_4x4():
     a stated calibration: I x 35, alpha_r x 13.3, heading noise 0.5 rad^2/s, align = selfalign = 1,
     reduced.roller_heading_rate), 4x4 grid compiled once, N = 64, 150 periods, last 50, as
     `jaxsph sweep` runs it. At 50 Oe (the paper's amplitude), as the frequency rises:
-    * gas at 10 Hz: |phi_R| < 0.15 (random headings give 1/sqrt(pi N) = 0.07 at N = 64; issue 5's
+    * gas at 10 Hz: |phi_R| < 0.15 (random headings give 1/sqrt(pi N) = 0.07 at N = 64;
       0.1 is for the paper's 220), rollers moving (> 0.2 mm/s), no co-moving neighbours
       (flock_order < 0.3);
-    * flocking at 40 Hz: 0.1 < |phi_R| < 0.4 (issue 5's band) with neighbours moving together
+    * flocking at 40 Hz: 0.1 < |phi_R| < 0.4 (the acceptance band) with neighbours moving together
       (flock_order > 0.4);
     * vortex at 60 Hz: |phi_R| > 0.8 and flock_order > 0.8.
     The criteria apply to the mean over scene seeds 0 and 1 (two sweeps, one compilation): the

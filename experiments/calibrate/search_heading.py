@@ -1,4 +1,4 @@
-"""Budgeted random search for the rollers' gas -> flocking -> vortex order (issue 4) with
+"""Budgeted random search for the rollers' gas -> flocking -> vortex order with
 heading noise (noise_mode = "heading") in the reduced model.
 
 Every candidate (inertia_factor, alpha_r_factor, hydro, kappa, noise D, alpha_s and, with

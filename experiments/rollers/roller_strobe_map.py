@@ -2,7 +2,7 @@
 
 The stroboscopic cos(theta) of fig11 (paper Fig. 11) is, for a roller far from its neighbours, a
 property of the damped parametric pendulum I theta'' = -m B0 sin(w t) sin(theta) - alpha_r theta'
-(``reduced`` docstring, 'Known limits'), set by Lambda = m B0/(I w^2) and w tau = I w/alpha_r.
+(docs/notes/2026-12-24-reduced-roller-measurements.md), set by Lambda = m B0/(I w^2) and w tau = I w/alpha_r.
 This script runs that lone roller with the model's own integrator (``reduced.simulate``, one
 roller, no trap, no noise, no heading alignment: the last two do not change u_z) from many starts, at the effective
 inertia and rotational drag of a ``jaxsph sweep`` config (default: the heading setting,
@@ -68,8 +68,8 @@ def strobe_map(config, freqs, h0_oe, n_starts=64, n_periods=300, seed=0):
     cfg = dataclasses.replace(cfg, n=1, n_periods=n_periods, f=tuple(freqs), H0=(h0_oe,), noise=0.0,
                               align=0.0, selfalign=0.0)
     s0, p, st = sweep.build_model(cfg)
-    p = p._replace(kappa=jnp.zeros_like(p.kappa))  # no trap: a trapped lone roller stalls at R* (reduced docstring)
-    st = dataclasses.replace(st, record_every=st.steps_per_period, rotational_noise=False, heading_alignment=False)
+    p = p._replace(kappa=jnp.zeros_like(p.kappa))  # no trap: a trapped lone roller stalls at R* (docs/model_reduced.md)
+    st = dataclasses.replace(st, record_every=st.steps_per_period, rotational_noise=False)
     dtype = p.f.dtype
     u0, w0 = lone_roller_starts(n_starts, seed, dtype)
 

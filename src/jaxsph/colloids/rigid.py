@@ -73,7 +73,7 @@ the closure, each body's force and torque leave out the pair sum evaluated with 
 p_ref for all its pairs, p_ref = the mean extrapolated pressure of its members that have fluid
 neighbours (the shell mean of a linear field is its centre value); the fluid's own forces are
 unchanged. A uniform pressure then gives no force, and the buoyancy no longer depends on the
-depth (``benchmarks/roller_pressure_closure.py`` measures it). The momentum it leaves out goes,
+depth (``experiments/rollers/roller_pressure_closure.py`` measures it). The momentum it leaves out goes,
 physically, to the wall through the gap fluid; fluid + colloids then conserve momentum only up
 to it. A drift of the mean pressure itself is removed at its source by ``Static.conserve_volume``
 (``fluid.conserve_volume``); the two options are independent.

@@ -261,7 +261,7 @@ class Runs:
             c = self.roller_params
             params_note = (f"[params] of {self.params_source}: inertia x {c.inertia_factor:g}, alpha_r x "
                            f"{c.alpha_r_factor:g}, kappa {float(p.kappa):.3g} N/m, alpha_s "
-                           f"{float(p.alpha_s):g}, noise {float(p.noise):g} rad^2/s"
+                           f"{float(p.alpha_s):g}, noise {c.noise:g} rad^2/s"
                            f"{' (heading: about the wall normal only)' if c.noise_mode == 'heading' else ''}"
                            f"{f', heading alignment {c.align:g} / self-alignment {c.selfalign:g}' if c.align or c.selfalign else ''}"
                            " (effective values, not Table II)")
