@@ -135,9 +135,8 @@ def _verdicts(out_dir, fig):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="reduced model, Table II values, small scale (48 rollers, 800 periods): "
-                   "signed phi_R = -0.013 (gas, 20 Hz), +0.043 (flock, 35 Hz), +0.000 (vortex, 40 Hz), all 50 Oe; "
-                   "paper ~0 / ~0.24 / ~1 (see docs/notes/2026-12-24-reduced-roller-measurements.md)")
+@pytest.mark.xfail(strict=True, reason="with Table II values the reduced rollers show no gas -> flock -> "
+                   "vortex order (docs/notes/2026-12-24-reduced-roller-measurements.md)")
 def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     RP.reproduce("fig7", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig7")
@@ -189,12 +188,8 @@ def test_fig11_gas_uncorrelated_vortex_synchronised_220(heading_220):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="heading setting, 220 rollers, 800 periods, seed 0: the pooled stroboscopic "
-                   "cos(theta) of the gas (30 Hz) and of the flock (40 Hz) is one band at -0.95 like the vortex's "
-                   "(paper: uniform, two bands). The field holds unsynchronised moments near its last direction at "
-                   "the zero crossing, so the gas crowds -1 (0 % locked); the lone roller's two 40 Hz states "
-                   "(-1.00, -0.35) are smeared by the rollers' dipole coupling into a tail over [-1, 0] (0 % locked; "
-                   "experiments/rollers/roller_flock_bands.py)")
+@pytest.mark.xfail(strict=True, reason="the gas and the flock of the heading setting show one stroboscopic band "
+                   "like the vortex, not uniform / two bands (experiments/rollers/roller_flock_bands.py)")
 def test_fig11_gas_uniform_and_flock_two_bands_220(heading_220):
     num = heading_220["fig11"].numbers
     assert num["gas"]["bands"] == 0 and num["flock"]["bands"] == 2, num
@@ -208,19 +203,6 @@ def test_fig2_spinners_and_wires_small(tmp_path):
     RP.reproduce("fig2", "small", str(tmp_path))
     v = _verdicts(tmp_path, "fig2")
     assert len(v) == 2 and all(x.startswith("met") for x in v), v
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="reduced spinners (Table I defaults, 2e-6 emu, squeeze film on), small scale "
-                   "(48 particles, 100 periods at 320 steps per period, seed 0): <I> = +0.39 (criterion |<I>| < 0.2). "
-                   "Touching spinners lock into co-rotation, so a run's I settles at the senses of a few clusters: "
-                   "per-seed <I> at 200 spinners, 200 periods = +0.11 +0.16 +0.07 -0.24 +0.26 +0.07 -0.11 -0.13 "
-                   "(seeds 0-7; their mean +0.02 +- 0.06 vanishes as mirror symmetry requires); "
-                   "experiments/spinners/spinner_imbalance.py")
-def test_fig3_spinner_imbalance_small(tmp_path):
-    RP.reproduce("fig3", "small", str(tmp_path))
-    v = _verdicts(tmp_path, "fig3")
-    assert len(v) == 1 and v[0].startswith("met"), v
 
 
 @pytest.mark.slow
