@@ -47,6 +47,7 @@ import math
 import typing
 from pathlib import Path
 
+from jaxsph import schema as S
 from jaxsph.errors import ConfigError
 
 try:  # Python >= 3.11
@@ -54,11 +55,26 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-TABLES = ("scene", "time", "output")
-_TIME_KEYS = ("t_end", "dt", "force_dt")
-_OUTPUT_KEYS = ("snapshot_every", "checkpoint_every")
 DEFAULT_SNAPSHOT_EVERY = 100
 CHECKPOINT_FACTOR = 10  # default checkpoint_every = CHECKPOINT_FACTOR * snapshot_every
+
+SCENE = S.Table("scene", required=True, open=True,
+                doc="`name`: a fluid scene of `jaxsph.scenes.REGISTRY` or a colloid scene of "
+                    "`jaxsph.scenes.COLLOID_SCENES`; the other keys are the keyword arguments of that "
+                    "scene's builder (listed per scene below).")
+TIME = S.Table("time", (
+    S.Key("t_end", "float", S.REQUIRED, "simulated end time", low=0.0, open_low=True, unit="s"),
+    S.Key("dt", "float", "auto", "time step; \"auto\": the acoustic/viscous/force stability limit of "
+          "the initial state", low=0.0, open_low=True, unit="s", accept=("auto",)),
+    S.Key("force_dt", "bool", False, "accept a dt above the stability limit (needs an explicit dt)"),
+), required=True, doc="Time stepping.")
+OUTPUT = S.Table("output", (
+    S.Key("snapshot_every", "int", DEFAULT_SNAPSHOT_EVERY, "steps between snapshots written to the "
+          "output file", low=1),
+    S.Key("checkpoint_every", "int", None, f"steps between checkpoints, a multiple of snapshot_every "
+          f"(unset: {CHECKPOINT_FACTOR} x snapshot_every)", low=1),
+), doc="What the output file records.")
+TABLES = (SCENE, TIME, OUTPUT)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,14 +131,8 @@ class RunConfig:
 
 def load_config(path, *, registry=None) -> RunConfig:
     """Read and validate the TOML run config at ``path``."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read config file {path}: {_one_line(exc)}") from None
-    return parse_config(text, source=str(path), registry=registry)
+    raw, _ = S.read_toml(path, "config")
+    return validate(raw, source=str(path), registry=registry)
 
 
 def parse_config(text: str, *, source: str = "<string>", registry=None) -> RunConfig:
@@ -147,19 +157,12 @@ def validate(raw: dict, *, source: str = "<string>", registry=None) -> RunConfig
     if registry is None:
         registry = run_scenes()
     if not isinstance(raw, dict):
-        raise ConfigError("config: expected a TOML document with tables " + _alts(TABLES))
-    for key, value in raw.items():
-        if key not in TABLES:
-            raise ConfigError(f"{key}: unknown table; allowed tables are " + _alts(TABLES))
-        if not isinstance(value, dict):
-            raise ConfigError(f"{key}: must be a table [{key}], got {_tname(value)}")
-    for key in ("scene", "time"):
-        if key not in raw:
-            raise ConfigError(f"{key}: missing required table [{key}]")
+        raise ConfigError("config: expected a TOML document with tables " + _alts(t.name for t in TABLES))
+    doc = S.check_document(raw, TABLES)
     resolved = {
-        "scene": _validate_scene(raw["scene"], registry),
-        "time": _validate_time(raw["time"]),
-        "output": _validate_output(raw.get("output", {})),
+        "scene": _validate_scene(doc["scene"], registry),
+        "time": _check_time(doc["time"]),
+        "output": _check_output(doc["output"]),
     }
     return RunConfig(resolved=resolved, source=source)
 
@@ -188,48 +191,27 @@ def _validate_scene(table: dict, registry) -> dict:
     return out
 
 
-def _validate_time(table: dict) -> dict:
-    _no_unknown("time", table, _TIME_KEYS)
-    if "t_end" not in table:
-        raise ConfigError("time.t_end: missing required key (simulated end time [s], a float > 0)")
-    t_end = _check_type("time.t_end", table["t_end"], float)
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ConfigError(f"time.t_end: must be a finite float > 0 [s], got {t_end!r}")
-    dt = table.get("dt", "auto")
-    if dt != "auto":
-        if isinstance(dt, str):
-            raise ConfigError(f"time.dt: must be a float > 0 [s] or \"auto\", got {dt!r}")
-        dt = _check_type("time.dt", dt, float)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"time.dt: must be a finite float > 0 [s] or \"auto\", got {dt!r}")
-        if dt > t_end:
-            raise ConfigError(f"time.dt: {dt!r} s is longer than time.t_end = {t_end!r} s")
-    force_dt = _check_type("time.force_dt", table.get("force_dt", False), bool)
-    if force_dt and dt == "auto":
+def _check_time(time: dict) -> dict:
+    """Cross-key rules of [time] (types and bounds: TIME)."""
+    dt, t_end = time["dt"], time["t_end"]
+    if dt != "auto" and dt > t_end:
+        raise ConfigError(f"time.dt: {dt!r} s is longer than time.t_end = {t_end!r} s")
+    if time["force_dt"] and dt == "auto":
         raise ConfigError("time.force_dt: true needs an explicit time.dt (with dt = \"auto\" "
                           "the stability limit is used and there is nothing to force)")
-    return {"t_end": t_end, "dt": dt, "force_dt": force_dt}
+    return time
 
 
-def _validate_output(table: dict) -> dict:
-    _no_unknown("output", table, _OUTPUT_KEYS)
-    snap = _check_type("output.snapshot_every", table.get("snapshot_every", DEFAULT_SNAPSHOT_EVERY), int)
-    if snap <= 0:
-        raise ConfigError(f"output.snapshot_every: must be an integer > 0 (steps), got {snap}")
-    ckpt = _check_type("output.checkpoint_every",
-                       table.get("checkpoint_every", CHECKPOINT_FACTOR * snap), int)
-    if ckpt <= 0:
-        raise ConfigError(f"output.checkpoint_every: must be an integer > 0 (steps), got {ckpt}")
+def _check_output(output: dict) -> dict:
+    """Cross-key rules of [output] (types and bounds: OUTPUT)."""
+    snap = output["snapshot_every"]
+    ckpt = output["checkpoint_every"]
+    if ckpt is None:
+        ckpt = CHECKPOINT_FACTOR * snap
     if ckpt % snap:
         raise ConfigError(f"output.checkpoint_every: must be a multiple of output.snapshot_every "
                           f"= {snap}, got {ckpt}")
     return {"snapshot_every": snap, "checkpoint_every": ckpt}
-
-
-def _no_unknown(table_name: str, table: dict, allowed) -> None:
-    for key in table:
-        if key not in allowed:
-            raise ConfigError(f"{table_name}.{key}: unknown key; allowed keys are " + _alts(allowed))
 
 
 # --------------------------------------------------------------------------- builder schema
@@ -252,6 +234,24 @@ def scene_schema(builder) -> dict:
         kind = _kind_of(p.annotation, p.default)
         schema[p.name] = (kind, p.default)
     return schema
+
+
+def scene_reference_markdown(registry=None) -> str:
+    """Markdown tables of every scene's [scene] keys (from ``scene_schema``): key, type, default."""
+    registry = run_scenes() if registry is None else registry
+    lines = []
+    for name in sorted(registry):
+        lines += [f"### `[scene]` name = \"{name}\"", "", "| key | type | default |", "|---|---|---|"]
+        for key, (kind, default) in scene_schema(registry[name]).items():
+            if default is inspect.Parameter.empty:
+                shown = "required"
+            elif default is None:
+                shown = "unset"
+            else:
+                shown = "`" + _toml_value(_plain(default)).replace("|", "\\|") + "`"
+            lines.append(f"| `{key}` | {_describe(kind)} | {shown} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def _kind_of(annotation, default):

@@ -57,6 +57,7 @@ class Key:
     default: the value when the key is absent (``REQUIRED``: it must be given; None: unset).
     low, high: bounds of numbers (after conversion to SI); ``open_low`` excludes ``low``.
     unit: the unit shown in the reference for plain numbers ("N s/m", "rad^2/s", ...).
+    accept: strings taken as they are besides the key's kind (``dt = "auto"``).
     """
 
     name: str
@@ -68,13 +69,20 @@ class Key:
     open_low: bool = False
     choices: tuple = ()
     unit: str = ""
+    accept: tuple = ()
 
     def check(self, where: str, value):
         """The validated value (SI for quantities) or a ConfigError naming ``where``."""
+        if self.accept and isinstance(value, str) and value in self.accept:
+            return value
+        if self.accept and isinstance(value, str) and self.kind not in units.UNITS:
+            raise ConfigError(f"{where}: must be {self.describe()}, got string {value!r}")
         if self.kind in units.UNITS:
             if isinstance(value, bool):
                 raise ConfigError(f"{where}: must be a {self.kind}, e.g. {_example(self.kind)}, got boolean {value!r}")
             if isinstance(value, (int, float)):
+                if value == math.inf and self.high == math.inf:
+                    return math.inf
                 value = (float(value), BARE_UNIT[self.kind])
             v = units.parse_quantity(value, self.kind, where)
             return self._bounded(where, v)
@@ -103,6 +111,9 @@ class Key:
 
     def describe(self) -> str:
         """The allowed values, in words (for the reference)."""
+        if self.accept:
+            return (dataclasses.replace(self, accept=()).describe() + " or "
+                    + " or ".join(f'"{a}"' for a in self.accept))
         if self.kind in units.UNITS:
             return f"{self.kind} (e.g. {_example(self.kind)}; bare number in {BARE_UNIT[self.kind]})"
         if self.kind == "choice":
@@ -126,6 +137,7 @@ class Table:
     doc: str = ""
     required: bool = False
     open: bool = False
+    scope: str = ""  # appended to "unknown key" ("for data.kind = 'track'")
 
     def key(self, name) -> Key:
         return next(k for k in self.keys if k.name == name)
@@ -168,7 +180,7 @@ def check_table(table: Table, given, *, renamed=None) -> dict:
             if renamed and k in renamed:
                 new = table.key(renamed[k])
                 raise ConfigError(f"{table.name}.{k}: renamed to {table.name}.{new.name} ({new.describe()})")
-            raise ConfigError(f"{table.name}.{k}: unknown key; allowed: {', '.join(names)}")
+            raise ConfigError(f"{table.name}.{k}: unknown key{table.scope}; allowed: {', '.join(names)}")
     out = {}
     for key in table.keys:
         where = f"{table.name}.{key.name}"
@@ -261,11 +273,21 @@ def reference_markdown(documents) -> str:
             lines += ["| key | allowed | bounds | default | meaning |", "|---|---|---|---|---|"]
             for k in keys:
                 default = "required" if k.default is REQUIRED else ("unset" if k.default is None
-                                                                     else f"`{_fmt(k.default)}`")
+                                                                     else f"`{_fmt_default(k)}`")
                 unit = f" [{k.unit}]" if k.unit else ""
                 lines.append(f"| `{k.name}` | {k.describe()} | {k.bounds()} | {default} | {k.doc}{unit} |")
             lines.append("")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _fmt_default(key: Key) -> str:
+    """A default as written in a file: quantities with their bare unit (fields in Oe)."""
+    v = key.default
+    if key.kind in units.UNITS and isinstance(v, (int, float)) and math.isfinite(v):
+        if key.kind == "field":
+            v = units.tesla_to_oe(v)
+        return f'"{v:.6g} {BARE_UNIT[key.kind]}"'
+    return _fmt(v)
 
 
 def _fmt(v) -> str:
@@ -279,3 +301,39 @@ def _fmt(v) -> str:
 
 
 REFERENCE_PATH = os.path.join("docs", "config_reference.md")
+
+
+def config_reference() -> str:
+    """The text of docs/config_reference.md: every table and key of the three TOML files."""
+    from jaxsph import config, sweep
+    from jaxsph.calibration import campaign
+
+    head = ["# Configuration reference", "",
+            "Generated from the declarations the validator uses (`python -m jaxsph.schema > "
+            "docs/config_reference.md`); do not edit by hand.", "",
+            "Every TOML file jaxsph reads uses one dialect. A physical quantity (type `length`, "
+            "`field`, ...) is a string with its unit (`\"60 um\"`), a table `{value = 60, unit = \"um\"}`, "
+            "or a bare number in the unit shown (SI, except field amplitudes `H0`, in Oe); defaults "
+            "of quantities are shown in SI. Integers are accepted where a number is expected; nothing "
+            "else is converted. Unknown tables and keys are errors. Every error is one line that starts "
+            "with the dotted key and says what is allowed (`jaxsph` exits with status 2).", ""]
+    run = reference_markdown([("Run config (`jaxsph run`)", "A simulation: the scene, the time "
+                               "stepping, the output (examples/*.toml).", config.TABLES, ())])
+    scenes = ["## Scenes of the run config", "",
+              "The `[scene]` keys of each scene: the keyword arguments of its builder "
+              "(`jaxsph.config.run_scenes()`), read from the builder's signature.", "",
+              config.scene_reference_markdown()]
+    camp = reference_markdown([("Calibration campaign (`jaxsph calibrate`)", "A fit of reduced-model "
+                                "parameters to data (calibrate/rollers_vortex.toml, "
+                                "calibrate/roller_full_model.toml); paths are relative to the "
+                                "campaign file.", campaign.REFERENCE_TABLES, campaign.TOP_KEYS)])
+    swp = reference_markdown([("Sweep config (`jaxsph sweep`)", "The reduced model over an (f, H0) "
+                               "grid (calibrate/sweep_*.toml).", sweep.TABLES, ())])
+    return "\n".join(head) + "\n" + "\n".join([run, "\n".join(scenes).rstrip() + "\n", camp, swp])
+
+
+if __name__ == "__main__":  # python -m jaxsph.schema > docs/config_reference.md
+    # the declarations import jaxsph.schema; use that module, not this __main__ copy of it
+    from jaxsph.schema import config_reference as _reference
+
+    print(_reference(), end="")

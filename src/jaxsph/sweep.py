@@ -47,9 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import math
 import os
-import sys
 import time
 from typing import Optional
 
@@ -59,27 +57,58 @@ import numpy as np
 
 from jaxsph.analysis import observables as obs
 from jaxsph import reduced as R
+from jaxsph import schema as S
 from jaxsph import units
 from jaxsph.errors import ConfigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 GRID_KEYS = ("f", "H0")
 NOISE_MODES = ("isotropic", "heading")  # [params] noise_mode
 TRACE_COUNT = {"batch": 0}  # incremented each time the batched simulation is traced (see trace_count)
 
-_SECTIONS = {
-    "model": {"kind", "n", "seed"},
-    "params": {"radius", "moment", "alpha_s", "viscosity", "alpha_t", "alpha_r", "alpha_r_factor",
-               "inertia_factor", "kappa", "noise", "disc_radius", "noise_mode", "align", "selfalign"},
-    "time": {"steps_per_period", "n_sub", "n_periods", "window_periods"},
-    "grid": set(GRID_KEYS),
-    "phases": {"gas", "flock", "vortex"},
-}
-
+_PHASES = ("gas", "flock", "vortex")
+MODEL = S.Table("model", (
+    S.Key("kind", "choice", "rollers", "the reduced model", choices=tuple(R.KINDS)),
+    S.Key("n", "int", 64, "number of colloids", low=1),
+    S.Key("seed", "int", 0, "seed of the initial positions and moments", low=0),
+), doc="The model and its size.")
+PARAMS = S.Table("params", (
+    S.Key("radius", "length", 60e-6, "colloid radius", low=0.0, open_low=True),
+    S.Key("moment", "moment", 2e-8, "magnetic moment", low=0.0, open_low=True),
+    S.Key("alpha_s", "float", 0.3, "slipping factor", low=0.0, unit="-"),
+    S.Key("viscosity", "viscosity", 1e-3, "fluid viscosity", low=0.0, open_low=True),
+    S.Key("alpha_t", "float", None, "translational drag (unset: 6 pi mu a)", low=0.0, unit="N s/m"),
+    S.Key("alpha_r", "float", None, "rotational drag (unset: 8 pi mu a^3)", low=0.0, unit="N m s"),
+    S.Key("alpha_r_factor", "float", 1.0, "multiplies alpha_r", low=0.0),
+    S.Key("inertia_factor", "float", 1.0, "multiplies the moment of inertia 2/5 m a^2", low=0.0,
+          open_low=True),
+    S.Key("kappa", "float", None, "trap stiffness (unset: rollers from the lens, spinners 0)", low=0.0,
+          unit="N/m"),
+    S.Key("noise", "float", 0.0, "rotational noise", low=0.0, unit="rad^2/s"),
+    S.Key("disc_radius", "length", None, "disc of the initial positions (unset: area fraction 0.1)",
+          low=0.0, open_low=True),
+    S.Key("noise_mode", "choice", "isotropic", "rollers: `heading` turns the rolling direction only",
+          choices=NOISE_MODES),
+    S.Key("align", "float", 0.0, "rollers: heading alignment with the neighbours' rolling", low=0.0),
+    S.Key("selfalign", "float", 0.0, "rollers: heading turn toward the confinement force", low=0.0),
+), doc="Physical parameters of the reduced model.")
+TIME = S.Table("time", (
+    S.Key("steps_per_period", "int", None, "time steps per field period (unset: 40, spinners 320)", low=1),
+    S.Key("n_sub", "int", 10, "rotational sub-steps per step (a minimum, raised for the grid's "
+          "fastest point)", low=1),
+    S.Key("n_periods", "int", 60, "field periods simulated", low=1),
+    S.Key("window_periods", "int", 20, "last periods averaged (<= n_periods)", low=1),
+), doc="Time stepping and the averaging window.")
+GRID = S.Table("grid", (
+    S.Key("f", "floats", [10.0, 20.0, 30.0, 40.0], "field frequencies", low=0.0, open_low=True, unit="Hz"),
+    S.Key("H0", "floats", [25.0, 50.0], "field amplitudes", low=0.0, unit="Oe"),
+), doc="The (f, H0) grid (`--grid` overrides it).")
+PHASES = S.Table("phases", tuple(
+    S.Key(name, "floats", None, f"[f in Hz, H0 in Oe] of the {name} phase", low=0.0, open_low=True)
+    for name in _PHASES),
+    doc="Optional, rollers; all three or none. Not used by the sweep: the (f, H0) at which "
+        "`jaxsph reproduce --params` runs each roller phase with these parameters.")
+TABLES = (MODEL, PARAMS, TIME, GRID, PHASES)
+RENAMED = {"params": {"radius_um": "radius", "moment_emu": "moment"}}  # the keywords of reduced.rollers_scene
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
@@ -110,88 +139,28 @@ class SweepConfig:
 
 
 # ---------------------------------------------------------------------------- config
-def _num(v, name, lo=None, integer=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{name}: expected a number, got {v!r}")
-    if integer and int(v) != v:
-        raise ConfigError(f"{name}: expected an integer, got {v!r}")
-    if not math.isfinite(v) or (lo is not None and v < lo):
-        raise ConfigError(f"{name}: must be a finite number >= {lo}, got {v!r}")
-    return int(v) if integer else float(v)
-
-
-def _grid_values(vals, key):
-    if not isinstance(vals, (list, tuple)) or not vals:
-        raise ConfigError(f"grid.{key}: expected a non-empty list of numbers, got {vals!r}")
-    lo = 0.0 if key == "H0" else 1e-9
-    return tuple(_num(v, f"grid.{key}", lo) for v in vals)
-
-
 def config_from_dict(d: dict) -> SweepConfig:
     """Validate a parsed TOML dict into a :class:`SweepConfig` (ConfigError on bad input)."""
-    for sec, val in d.items():
-        if sec not in _SECTIONS:
-            raise ConfigError(f"{sec}: unknown section; allowed: {', '.join(_SECTIONS)}")
-        if not isinstance(val, dict):
-            raise ConfigError(f"{sec}: expected a table")
-        for k in val:
-            if k not in _SECTIONS[sec]:
-                raise ConfigError(f"{sec}.{k}: unknown key; allowed: {', '.join(sorted(_SECTIONS[sec]))}")
-    kw = {}
-    m, p, t, g = (d.get(s, {}) for s in ("model", "params", "time", "grid"))
-    if "kind" in m:
-        if m["kind"] not in R.KINDS:
-            raise ConfigError(f"model.kind: {m['kind']!r} is not a model; allowed: {', '.join(R.KINDS)}")
-        kw["kind"] = m["kind"]
-    if "n" in m:
-        kw["n"] = _num(m["n"], "model.n", 1, integer=True)
-    if "seed" in m:
-        kw["seed"] = _num(m["seed"], "model.seed", 0, integer=True)
-    if "radius" in p:
-        kw["radius"] = units.parse_quantity(p["radius"], "length", "params.radius")
-    if "disc_radius" in p:
-        kw["disc_radius"] = units.parse_quantity(p["disc_radius"], "length", "params.disc_radius")
-    if "moment" in p:
-        kw["moment"] = units.parse_quantity(p["moment"], "moment", "params.moment")
-    if "viscosity" in p:
-        kw["viscosity"] = units.parse_quantity(p["viscosity"], "viscosity", "params.viscosity")
-    for k in ("alpha_s", "alpha_r_factor", "noise", "align", "selfalign"):
-        if k in p:
-            kw[k] = _num(p[k], f"params.{k}", 0.0)
-    if "noise_mode" in p:
-        if p["noise_mode"] not in NOISE_MODES:
-            raise ConfigError(f"params.noise_mode: {p['noise_mode']!r}; allowed: {', '.join(NOISE_MODES)}")
-        kw["noise_mode"] = p["noise_mode"]
-    if "inertia_factor" in p:
-        kw["inertia_factor"] = _num(p["inertia_factor"], "params.inertia_factor", 0.0)
-        if kw["inertia_factor"] <= 0:
-            raise ConfigError(f"params.inertia_factor: must be > 0, got {p['inertia_factor']!r}")
-    for k in ("alpha_t", "alpha_r", "kappa"):
-        if k in p:
-            kw[k] = _num(p[k], f"params.{k}", 0.0)
-    for k in ("steps_per_period", "n_sub", "n_periods", "window_periods"):
-        if k in t:
-            kw[k] = _num(t[k], f"time.{k}", 1, integer=True)
-    if kw.get("kind") == "spinners" and "steps_per_period" not in kw:
-        # the spinners' own default (320: resolves their underdamped contacts, see
-        # reduced.spinners_scene), not the rollers' 40
-        kw["steps_per_period"] = inspect.signature(R.spinners_scene).parameters["steps_per_period"].default
-    for k in GRID_KEYS:
-        if k in g:
-            kw[k] = _grid_values(g[k], k)
+    doc = S.check_document(d, TABLES, renamed=RENAMED)
+    kw = {**doc["model"], **doc["params"], **doc["time"]}
+    if kw["steps_per_period"] is None:
+        # the model's own default: spinners take 320 (resolves their underdamped contacts, see
+        # reduced.spinners_scene), rollers 40
+        scene = R.spinners_scene if kw["kind"] == "spinners" else R.rollers_scene
+        kw["steps_per_period"] = inspect.signature(scene).parameters["steps_per_period"].default
+    kw.update({k: tuple(v) for k, v in doc["grid"].items()})
     ph = d.get("phases")
     if ph:
-        names = ("gas", "flock", "vortex")
-        if set(ph) != set(names):
-            raise ConfigError(f"phases: give all of {', '.join(names)} as [f_Hz, H0_Oe], got {', '.join(sorted(ph))}")
+        given = [name for name in _PHASES if doc["phases"][name] is not None]
+        if len(given) != len(_PHASES):
+            raise ConfigError(f"phases: give all of {', '.join(_PHASES)} as [f_Hz, H0_Oe], "
+                              f"got {', '.join(sorted(ph))}")
         out = []
-        for name in names:
-            v = ph[name]
-            if not (isinstance(v, list) and len(v) == 2):
-                raise ConfigError(f"phases.{name}: expected [f_Hz, H0_Oe], got {v!r}")
-            out.append((name, _num(v[0], f"phases.{name} f", 0.0), _num(v[1], f"phases.{name} H0", 0.0)))
-            if out[-1][1] <= 0 or out[-1][2] <= 0:
-                raise ConfigError(f"phases.{name}: f and H0 must be > 0, got {v!r}")
+        for name in _PHASES:
+            v = doc["phases"][name]
+            if len(v) != 2:
+                raise ConfigError(f"phases.{name}: expected [f_Hz, H0_Oe], got {ph[name]!r}")
+            out.append((name, v[0], v[1]))
         kw["phases"] = tuple(out)
     cfg = SweepConfig(**kw)
     if cfg.window_periods > cfg.n_periods:
@@ -200,14 +169,12 @@ def config_from_dict(d: dict) -> SweepConfig:
 
 
 def load_config(path) -> SweepConfig:
-    try:
-        with open(path, "rb") as fh:
-            d = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config: file {str(path)!r} not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config: {path} is not valid TOML ({exc})") from None
-    return config_from_dict(d)
+    """Read and validate a sweep TOML (ConfigError, one line, on any problem)."""
+    return config_from_dict(S.read_toml(path, "sweep config")[0])
+
+
+def _grid_values(vals, key):
+    return tuple(GRID.key(key).check(f"grid.{key}", list(vals)))
 
 
 def parse_grid_args(items) -> dict:
@@ -416,11 +383,8 @@ def add_arguments(parser):
 
 
 def main(args) -> int:
-    cfg = load_config(args.config)
-    over = parse_grid_args(args.grid)
-    cfg = dataclasses.replace(cfg, **over)
-    with open(args.config, "r", encoding="utf-8") as fh:
-        text = fh.read()
+    raw, text = S.read_toml(args.config, "sweep config")
+    cfg = dataclasses.replace(config_from_dict(raw), **parse_grid_args(args.grid))
     s0, base, static = build_model(cfg)
     n_window = cfg.window_periods * cfg.steps_per_period // static.every
     t0 = time.perf_counter()

@@ -1,33 +1,38 @@
 """Campaign TOML: loading and validation (``load_campaign`` -> ``Campaign``).
 
-A campaign TOML (paths relative to the TOML file):
+A campaign TOML (paths relative to the TOML file; every table and key is declared below with
+``jaxsph.schema``, see docs/config_reference.md):
 
   name = "rollers_vortex"                 # optional, default: file stem
-  [model]        keyword arguments of jaxsph.reduced.rollers_scene (lab units: f [Hz],
-                 h0_oe [Oe], radius_um, moment_emu, ...); alpha_* here are the values of
-                 parameters that are NOT fitted
-  [windows]      spinup_periods (>= 0), n_windows (>= 1), gap_periods (>= 1, spacing of the
-                 window starts), relax_periods (>= 0, differentiated but not observed),
+  [model]        the reduced rollers scene, with the sweep configs' names and unit syntax:
+                 n, f ("40 Hz"), H0 ("50 Oe"; a bare number in Oe), radius ("60 um"),
+                 moment ("2e-5 emu"), viscosity, disc_radius, noise, seed, steps_per_period,
+                 n_sub; alpha_* here are the values of parameters that are NOT fitted.
+                 Read into the keyword arguments of jaxsph.reduced.rollers_scene
+                 (``Campaign.model``: radius_um, h0_oe, moment_emu, ...)
+  [windows]      starts, spinup_periods (>= 0), n_windows (>= 1), gap_periods (>= 1, spacing
+                 of the window starts), relax_periods (>= 0, differentiated but not observed),
                  observe_periods (>= 1), checkpoint (bool: jax.checkpoint per field period)
-  [data]         path (CSV profile or PIV file), kind = "profile" | "field",
+  [data]         path (CSV profile or PIV file), kind = "profile" | "field" | "track",
                  optional length_unit / velocity_unit (files without units),
-                 optional r_min / r_max [m] (profile rows kept),
+                 optional r_min / r_max (profile rows kept),
                  optional phi_R with phi_R_sigma: measured rotational order parameter
                  (signed, counter-clockwise > 0 seen from +z, about the colloids'
                  centre of mass, mean over the observed frames), one more residual
                  (phi_R_model - phi_R)/phi_R_sigma
-  [observable]   width [m] (radial soft-bin / kernel width),
-                 reduce = "mean_prediction" | "mean_loss"
+  [observable]   width (radial soft-bin / kernel width),
+                 reduce = "mean_prediction" | "mean_loss", frames_per_period
   [fit]          method = "lbfgs" | "adam", steps, learning_rate, clip_norm, tol
-  [params.NAME]  init, transform = "log" | "bounded" | "identity", lower, upper, truth
+  [params.NAME]  init, transform = "log" | "bounded" | "identity", lower, upper, scale, truth
                  (optional: the generating value of synthetic data, reported only)
   [output]       dir (default: calibrate/out/<name> next to the TOML's folder)
 
-data.kind = "track" (a lone roller's V(t) and Omega(t), see ``jaxsph.calibration.track``): [model] holds the keyword
-arguments of lone_roller_scene instead (full-model scene parameters: density_ratio, lam,
-omega_tau, b0, rho0, nu, radius, tilt, heading, plus alpha_s / alpha_r when not fitted and the
-reduced model's steps_per_period, n_sub); [windows] and [observable] are not used (an error if
-given), data.radial_path / speed_path / phi_R neither; fittable: alpha_s, alpha_r.
+data.kind = "track" (a lone roller's V(t) and Omega(t), see ``jaxsph.calibration.track``): [model]
+holds the keyword arguments of lone_roller_scene instead (full-model scene parameters in scene
+units: density_ratio, lam, omega_tau, b0, rho0, nu, radius, tilt, heading, plus alpha_s /
+alpha_r when not fitted and the reduced model's steps_per_period, n_sub); [windows] and
+[observable] are not used (an error if given), data.radial_path / speed_path / phi_R neither;
+fittable: alpha_s, alpha_r.
 """
 
 from __future__ import annotations
@@ -37,53 +42,153 @@ import inspect
 import math
 from pathlib import Path
 
-from jaxsph import reduced
-from jaxsph.calibration.fit import METHODS, ParamSpec
+from jaxsph import reduced, units
+from jaxsph import schema as S
+from jaxsph.calibration.fit import METHODS, TRANSFORMS, ParamSpec
 from jaxsph.calibration.track import DATA_KINDS, TRACK_FITTABLE, TRACK_UNITS, lone_roller_scene
 from jaxsph.errors import ConfigError
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
-
-_SCHEMA = {
-    "windows": {"starts": (str, "spinup"), "spinup_periods": (int, 20), "n_windows": (int, 4),
-                "gap_periods": (int, 2),
-                "relax_periods": (int, 1), "observe_periods": (int, 4), "checkpoint": (bool, True)},
-    "data": {"path": (str, None), "kind": (str, "profile"), "radial_path": (str, ""),
-             "speed_path": (str, ""), "length_unit": (str, ""),
-             "velocity_unit": (str, ""), "r_min": (float, 0.0), "r_max": (float, math.inf),
-             "phi_R": (float, math.nan), "phi_R_sigma": (float, math.nan)},
-    "observable": {"width": (float, 50e-6), "reduce": (str, "mean_prediction"),
-                   "frames_per_period": (int, 1)},
-    "fit": {"method": (str, "lbfgs"), "steps": (int, 40), "learning_rate": (float, 0.05),
-            "clip_norm": (float, 1.0), "tol": (float, 1e-9)},
-    "output": {"dir": (str, "")},
-}
-_PARAM_KEYS = {"init": float, "transform": str, "lower": float, "upper": float, "truth": float,
-               "scale": float}
 FITTABLE = ("alpha_s", "alpha_t", "alpha_r", "kappa", "noise")
 PARAM_UNITS = {"alpha_s": "-", "alpha_t": "N s/m", "alpha_r": "N m s", "kappa": "N/m",
                "noise": "rad^2/s"}
-_POSITIVE = {"n_windows", "gap_periods", "observe_periods", "steps", "frames_per_period"}
-_NONNEG = {"spinup_periods", "relax_periods"}
+
+_SCENE = inspect.signature(reduced.rollers_scene).parameters
+_TRACK = inspect.signature(lone_roller_scene).parameters
 
 
-def _typed(key, val, typ):
-    if typ is float:
-        if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise ConfigError(f"{key}: expected a number, got {type(val).__name__} {val!r}")
-        if not math.isfinite(float(val)) and not (key.endswith("r_max") and val == math.inf):
-            raise ConfigError(f"{key}: must be finite, got {val}")
-        return float(val)
-    if typ is int:
-        if isinstance(val, bool) or not isinstance(val, int):
-            raise ConfigError(f"{key}: expected an integer, got {type(val).__name__} {val!r}")
-        return val
-    if not isinstance(val, typ):
-        raise ConfigError(f"{key}: expected {typ.__name__}, got {type(val).__name__} {val!r}")
-    return val
+def _d(name, params=_SCENE):
+    return params[name].default
+
+
+MODEL = S.Table("model", (
+    S.Key("n", "int", _d("n"), "rollers", low=1),
+    S.Key("f", "frequency", _d("f"), "field frequency", low=0.0, open_low=True),
+    S.Key("H0", "field", units.oe_to_tesla(_d("h0_oe")), "field amplitude (read as B = mu0 H [T])",
+          low=0.0, open_low=True),
+    S.Key("radius", "length", units.um_to_m(_d("radius_um")), "roller radius", low=0.0, open_low=True),
+    S.Key("moment", "moment", units.emu_to_Am2(_d("moment_emu")), "magnetic moment", low=0.0,
+          open_low=True),
+    S.Key("alpha_s", "float", _d("alpha_s"), "slipping factor (when not fitted)", low=0.0, unit="-"),
+    S.Key("viscosity", "viscosity", _d("viscosity"), "fluid viscosity", low=0.0, open_low=True),
+    S.Key("alpha_t", "float", None, "translational drag (unset: 6 pi mu a)", low=0.0, unit="N s/m"),
+    S.Key("alpha_r", "float", None, "rotational drag (unset: 8 pi mu a^3)", low=0.0, unit="N m s"),
+    S.Key("kappa", "float", None, "trap stiffness (unset: from the lens)", low=0.0, unit="N/m"),
+    S.Key("noise", "float", _d("noise"), "rotational diffusion of the moments", low=0.0, unit="rad^2/s"),
+    S.Key("disc_radius", "length", None, "disc of the initial positions (unset: area fraction 0.1)",
+          low=0.0, open_low=True),
+    S.Key("seed", "int", _d("seed"), "seed of the initial state (window k of starts = \"seeds\": seed + k)",
+          low=0),
+    S.Key("steps_per_period", "int", _d("steps_per_period"), "time steps per field period", low=1),
+    S.Key("n_sub", "int", _d("n_sub"), "rotational sub-steps per step" + (
+        "" if _d("n_sub") is not None else " (unset: the scene's choice, enough to resolve the rotation)"),
+        low=1),
+), doc="The reduced rollers scene (data.kind = `profile` or `field`); the names and units of the "
+       "sweep configs, read into the keyword arguments of `jaxsph.reduced.rollers_scene`.")
+RENAMED = {"model": {"radius_um": "radius", "h0_oe": "H0", "moment_emu": "moment"}}
+# [model] key -> (rollers_scene keyword, SI -> lab-unit factor); the other keys pass as they are
+_TO_SCENE = {"H0": ("h0_oe", units.TESLA_PER_OE), "radius": ("radius_um", 1e-6),
+             "moment": ("moment_emu", units.AM2_PER_EMU)}
+
+TRACK_MODEL = S.Table("model", (
+    S.Key("density_ratio", "float", _d("density_ratio", _TRACK), "rho_c / rho0; > 1: the roller sinks "
+          "onto the wall", low=1.0, open_low=True),
+    S.Key("lam", "float", _d("lam", _TRACK), "Lambda = m B0 / (I w^2)", low=0.0, open_low=True),
+    S.Key("omega_tau", "float", _d("omega_tau", _TRACK), "nominal w I / (8 pi mu a^3)", low=0.0,
+          open_low=True),
+    S.Key("b0", "float", _d("b0", _TRACK), "field amplitude (scene units)", low=0.0, open_low=True),
+    S.Key("rho0", "float", _d("rho0", _TRACK), "fluid density (scene units)", low=0.0, open_low=True),
+    S.Key("nu", "float", _d("nu", _TRACK), "kinematic viscosity (scene units)", low=0.0, open_low=True),
+    S.Key("radius", "float", _d("radius", _TRACK), "roller radius (scene units)", low=0.0, open_low=True),
+    S.Key("tilt", "float", _d("tilt", _TRACK), "initial moment's angle from z, strictly between 0 and 180",
+          unit="deg"),
+    S.Key("heading", "float", _d("heading", _TRACK), "initial moment's azimuth from x", unit="deg"),
+    S.Key("alpha_s", "float", _d("alpha_s", _TRACK), "slipping factor (when not fitted)", low=0.0,
+          open_low=True),
+    S.Key("alpha_r", "float", _d("alpha_r", _TRACK), "rotational drag (when not fitted; 0: bulk "
+          "8 pi mu a^3)", low=0.0),
+    S.Key("steps_per_period", "int", _d("steps_per_period", _TRACK), "reduced-model steps per period",
+          low=1),
+    S.Key("n_sub", "int", _d("n_sub", _TRACK), "rotational sub-steps per step", low=1),
+), doc="With data.kind = `track` instead: the keyword arguments of "
+       "`jaxsph.calibration.lone_roller_scene` (the full model's single-roller scene, scene units).",
+   scope=" for data.kind = 'track'")
+WINDOWS = S.Table("windows", (
+    S.Key("starts", "choice", "spinup", "window starts: one spin-up run, or independent seeds",
+          choices=("spinup", "seeds")),
+    S.Key("spinup_periods", "int", 20, "field periods before the first window", low=0),
+    S.Key("n_windows", "int", 4, "observation windows", low=1),
+    S.Key("gap_periods", "int", 2, "spacing of the window starts (periods)", low=1),
+    S.Key("relax_periods", "int", 1, "periods differentiated but not observed", low=0),
+    S.Key("observe_periods", "int", 4, "observed periods per window", low=1),
+    S.Key("checkpoint", "bool", True, "jax.checkpoint per field period"),
+), doc="Observation windows (not with data.kind = `track`).")
+DATA = S.Table("data", (
+    S.Key("path", "str", S.REQUIRED, "data file, relative to the campaign file"),
+    S.Key("kind", "choice", "profile", "what the file holds", choices=tuple(DATA_KINDS)),
+    S.Key("radial_path", "str", "", "radial-velocity profile (kind = `profile`)"),
+    S.Key("speed_path", "str", "", "mean-speed profile (kind = `profile`)"),
+    S.Key("length_unit", "str", "", "length unit of a file without units"),
+    S.Key("velocity_unit", "str", "", "velocity unit of a file without units"),
+    S.Key("r_min", "length", 0.0, "profile rows kept from", low=0.0),
+    S.Key("r_max", "length", math.inf, "profile rows kept up to", low=0.0, high=math.inf),
+    S.Key("phi_R", "float", None, "measured rotational order (signed; needs phi_R_sigma)", low=-1.0,
+          high=1.0),
+    S.Key("phi_R_sigma", "float", None, "uncertainty of phi_R", low=0.0, open_low=True),
+), required=True, doc="The measured data.")
+OBSERVABLE = S.Table("observable", (
+    S.Key("width", "length", 50e-6, "radial soft-bin / kernel width", low=0.0, open_low=True),
+    S.Key("reduce", "choice", "mean_prediction", "average the windows' predictions or their losses",
+          choices=("mean_prediction", "mean_loss")),
+    S.Key("frames_per_period", "int", 1, "PIV frames per field period (divides "
+          "model.steps_per_period)", low=1),
+), doc="How the model is observed (not with data.kind = `track`).")
+FIT = S.Table("fit", (
+    S.Key("method", "choice", "lbfgs", "optimiser", choices=tuple(METHODS)),
+    S.Key("steps", "int", 40, "iterations", low=1),
+    S.Key("learning_rate", "float", 0.05, "step size (adam)", low=0.0, open_low=True),
+    S.Key("clip_norm", "float", 1.0, "gradient clipping norm", low=0.0, open_low=True),
+    S.Key("tol", "float", 1e-9, "convergence tolerance", low=0.0, open_low=True),
+), doc="The optimiser.")
+PARAM = S.Table("params.NAME", (
+    S.Key("init", "float", S.REQUIRED, "start value (physical units)"),
+    S.Key("transform", "choice", "log", "log: x = exp(z); bounded: between lower and upper; "
+          "identity: x = scale z", choices=tuple(TRANSFORMS)),
+    S.Key("lower", "float", None, "lower bound (transform = `bounded`)"),
+    S.Key("upper", "float", None, "upper bound (transform = `bounded`)"),
+    S.Key("scale", "float", None, "scale of `identity` (unset: abs(init) or 1)"),
+    S.Key("truth", "float", None, "generating value of synthetic data (reported only)"),
+), doc="One table per fitted parameter; NAME one of " + ", ".join(f"`{p}`" for p in FITTABLE)
+       + " (data.kind = `track`: " + ", ".join(f"`{p}`" for p in TRACK_FITTABLE) + ").")
+OUTPUT = S.Table("output", (
+    S.Key("dir", "str", "", "output folder, relative to the campaign file (unset: out/<name>)"),
+), doc="Where the results go (`--out` overrides).")
+TOP_KEYS = (S.Key("name", "str", None, "campaign name (unset: the file's stem)"),)
+# as check_document sees them: [model] and [params] depend on data.kind, checked after
+TABLES = (S.Table("model", open=True), WINDOWS, DATA, OBSERVABLE, FIT, S.Table("params", open=True),
+          OUTPUT)
+REFERENCE_TABLES = (MODEL, TRACK_MODEL, WINDOWS, DATA, OBSERVABLE, FIT, PARAM, OUTPUT)
+
+
+def _lab(si, factor):
+    """The lab-unit value x with x * factor == si exactly (so the scene's own conversion
+    gives back the SI value read from the file)."""
+    x = si / factor
+    for cand in (round(x, 12), x, math.nextafter(x, math.inf), math.nextafter(x, -math.inf)):
+        if cand * factor == si:
+            return cand
+    return x
+
+
+def scene_kwargs(model: dict) -> dict:
+    """The validated [model] values given (SI) -> keyword arguments of reduced.rollers_scene."""
+    out = {}
+    for k, v in model.items():
+        if k in _TO_SCENE:
+            name, factor = _TO_SCENE[k]
+            out[name] = _lab(v, factor)
+        else:
+            out[k] = v
+    return out
 
 
 @dataclasses.dataclass
@@ -110,59 +215,16 @@ def load_campaign(path, out_dir=None, *, require_data=True) -> Campaign:
     synthetic data for the campaign).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: campaign file not found")
-    text = path.read_text(encoding="utf-8")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({str(exc).splitlines()[0]})") from None
-    allowed_top = {"name", "model", "params", *_SCHEMA}
-    for k in raw:
-        if k not in allowed_top:
-            raise ConfigError(f"{k}: unknown key; allowed: {', '.join(sorted(allowed_top))}")
-    name = _typed("name", raw.get("name", path.stem), str)
-    res = {}
-    for table, schema in _SCHEMA.items():
-        given = raw.get(table, {})
-        if not isinstance(given, dict):
-            raise ConfigError(f"{table}: expected a table [{table}]")
-        for k in given:
-            if k not in schema:
-                raise ConfigError(f"{table}.{k}: unknown key; allowed: {', '.join(schema)}")
-        res[table] = {}
-        for k, (typ, default) in schema.items():
-            if k in given:
-                v = _typed(f"{table}.{k}", given[k], typ)
-            elif default is None:
-                raise ConfigError(f"{table}.{k}: required key missing")
-            else:
-                v = default
-            if k in _POSITIVE and v < 1:
-                raise ConfigError(f"{table}.{k}: must be >= 1, got {v}")
-            if k in _NONNEG and v < 0:
-                raise ConfigError(f"{table}.{k}: must be >= 0, got {v}")
-            res[table][k] = v
-    if res["windows"]["starts"] not in ("spinup", "seeds"):
-        raise ConfigError(f"windows.starts: {res['windows']['starts']!r} unknown; allowed: spinup, seeds")
-    if res["data"]["kind"] not in DATA_KINDS:
-        raise ConfigError(f"data.kind: {res['data']['kind']!r} unknown; allowed: {', '.join(DATA_KINDS)}")
+    raw, text = S.read_toml(path, "campaign")
+    doc = S.check_document(raw, TABLES, top_keys=TOP_KEYS)
+    name = doc["name"] if doc["name"] is not None else path.stem
+    res = {t: doc[t] for t in ("windows", "data", "observable", "fit", "output")}
     track = res["data"]["kind"] == "track"
     if track:
         for table in ("windows", "observable"):
             if table in raw:
                 raise ConfigError(f"{table}: not used by data.kind = 'track' (one lone-roller run from the "
                                   "scene's start, observed on the data's sample intervals); remove it")
-    if res["observable"]["reduce"] not in ("mean_prediction", "mean_loss"):
-        raise ConfigError(f"observable.reduce: {res['observable']['reduce']!r} unknown; "
-                          f"allowed: mean_prediction, mean_loss")
-    if not res["observable"]["width"] > 0:
-        raise ConfigError(f"observable.width: must be > 0 m, got {res['observable']['width']}")
-    if res["fit"]["method"] not in METHODS:
-        raise ConfigError(f"fit.method: {res['fit']['method']!r} unknown; allowed: {', '.join(METHODS)}")
-    for k in ("learning_rate", "clip_norm", "tol"):
-        if not res["fit"][k] > 0:
-            raise ConfigError(f"fit.{k}: must be > 0, got {res['fit'][k]}")
     for key in ("path", "radial_path", "speed_path"):
         if key != "path" and not res["data"][key]:
             res["data"][key] = None
@@ -174,37 +236,24 @@ def load_campaign(path, out_dir=None, *, require_data=True) -> Campaign:
     if res["data"]["kind"] != "profile" and (res["data"]["radial_path"] or res["data"]["speed_path"]):
         raise ConfigError("data.radial_path/speed_path: only for kind = 'profile'")
     phi, phi_sig = res["data"]["phi_R"], res["data"]["phi_R_sigma"]
-    if math.isfinite(phi) and not -1.0 <= phi <= 1.0:
-        raise ConfigError(f"data.phi_R: the rotational order lies in [-1, 1], got {phi}")
-    if math.isfinite(phi) and not phi_sig > 0:
+    if phi is not None and phi_sig is None:
         raise ConfigError("data.phi_R_sigma: required (> 0) when data.phi_R is given")
-    if math.isfinite(phi_sig) and not math.isfinite(phi):
+    if phi_sig is not None and phi is None:
         raise ConfigError("data.phi_R_sigma: given without data.phi_R")
-    if track and math.isfinite(phi):
+    if track and phi is not None:
         raise ConfigError("data.phi_R: not defined for kind = 'track' (a lone roller has no rotational order)")
-    # model: keyword arguments of rollers_scene
-    model = raw.get("model", {})
-    if not isinstance(model, dict):
-        raise ConfigError("model: expected a table [model]")
+    # unset phi_R is NaN for the forward model
+    res["data"]["phi_R"] = math.nan if phi is None else phi
+    res["data"]["phi_R_sigma"] = math.nan if phi_sig is None else phi_sig
+    # model: given keys only (the scene builder's defaults stand for the others)
+    given = raw.get("model", {})
+    table = TRACK_MODEL if track else MODEL
+    checked = S.check_table(table, given, renamed=None if track else RENAMED["model"])
+    model = {k: checked[k] for k in given}
     if track:
         _check_track_model(model)
-    sig = inspect.signature(reduced.rollers_scene)
-    allowed_model = [p for p in sig.parameters if p not in ("dtype", "n_periods", "record_every")]
-    for k, v in ({} if track else model).items():
-        if k not in allowed_model:
-            raise ConfigError(f"model.{k}: unknown key; allowed: {', '.join(allowed_model)}")
-        default = sig.parameters[k].default
-        if isinstance(default, bool):
-            _typed(f"model.{k}", v, bool)
-        elif isinstance(default, int):
-            _typed(f"model.{k}", v, int)
-        elif isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"model.{k}: expected a number, got {type(v).__name__} {v!r}")
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed" and v < 0:
-            raise ConfigError(f"model.{k}: must be >= 0, got {v}")
-    for k in () if track else ("n", "f", "h0_oe", "radius_um", "moment_emu", "steps_per_period", "n_sub"):
-        if k in model and not model[k] > 0:
-            raise ConfigError(f"model.{k}: must be > 0, got {model[k]}")
+    else:
+        model = scene_kwargs(model)
     # params
     params = raw.get("params", {})
     fittable = TRACK_FITTABLE if track else FITTABLE
@@ -221,16 +270,11 @@ def load_campaign(path, out_dir=None, *, require_data=True) -> Campaign:
         if track and pname in model:
             raise ConfigError(f"params.{pname}: also set in [model]; give a fitted parameter only in [params]")
         if not isinstance(tab, dict):
-            raise ConfigError(f"params.{pname}: expected a table with init, transform, ...")
-        for k in tab:
-            if k not in _PARAM_KEYS:
-                raise ConfigError(f"params.{pname}.{k}: unknown key; allowed: {', '.join(_PARAM_KEYS)}")
-        if "init" not in tab:
-            raise ConfigError(f"params.{pname}.init: required key missing")
-        vals = {k: _typed(f"params.{pname}.{k}", v, _PARAM_KEYS[k]) for k, v in tab.items()}
-        if pname != "alpha_s" and vals["init"] <= 0 and vals.get("transform", "log") == "log":
+            raise ConfigError(f"params.{pname}: must be a table [params.{pname}] with init, transform, ...")
+        vals = S.check_table(dataclasses.replace(PARAM, name=f"params.{pname}"), tab)
+        if pname != "alpha_s" and vals["init"] <= 0 and vals["transform"] == "log":
             raise ConfigError(f"params.{pname}.init: must be > 0 (a drag coefficient), got {vals['init']}")
-        truth[pname] = vals.pop("truth", None)
+        truth[pname] = vals.pop("truth")
         specs.append(ParamSpec(name=pname, unit=(TRACK_UNITS if track else PARAM_UNITS)[pname], **vals))
     odir = Path(out_dir) if out_dir else (
         (path.parent / res["output"]["dir"]) if res["output"]["dir"] else path.parent / "out" / name)
@@ -240,28 +284,9 @@ def load_campaign(path, out_dir=None, *, require_data=True) -> Campaign:
 
 
 
-_TRACK_MODEL_POSITIVE = ("density_ratio", "lam", "omega_tau", "b0", "rho0", "nu", "radius", "alpha_s")
-
-
 def _check_track_model(model):
-    """Validate the [model] table of a track campaign (keywords of ``lone_roller_scene``)."""
-    sig = inspect.signature(lone_roller_scene).parameters
-    allowed = [p for p in sig if p not in ("dtype", "n_steps")]
-    for k, v in model.items():
-        if k not in allowed:
-            raise ConfigError(f"model.{k}: unknown key for data.kind = 'track'; allowed: {', '.join(allowed)}")
-        if k in ("steps_per_period", "n_sub"):
-            if _typed(f"model.{k}", v, int) < 1:
-                raise ConfigError(f"model.{k}: must be >= 1, got {v}")
-            continue
-        _typed(f"model.{k}", v, float)
-        if k in _TRACK_MODEL_POSITIVE and not v > 0:
-            raise ConfigError(f"model.{k}: must be > 0, got {v}")
-        if k == "alpha_r" and v < 0:
-            raise ConfigError(f"model.alpha_r: must be > 0 (0 = bulk 8 pi mu a^3), got {v}")
-        if k == "tilt" and not 0 < v < 180:
-            raise ConfigError(f"model.tilt: must lie strictly between 0 and 180 degrees (the field exerts no "
-                              f"torque on a moment along z), got {v}")
-    if model.get("density_ratio", 8.9) <= 1.0:
-        raise ConfigError("model.density_ratio: must be > 1 (the full model's roller sinks onto the wall)")
-
+    """Cross-key rules of the [model] table of a track campaign (types and bounds: TRACK_MODEL)."""
+    tilt = model.get("tilt")
+    if tilt is not None and not 0 < tilt < 180:
+        raise ConfigError(f"model.tilt: must lie strictly between 0 and 180 degrees (the field exerts no "
+                          f"torque on a moment along z), got {tilt}")
