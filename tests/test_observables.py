@@ -111,7 +111,7 @@ def test_mean_velocity_correlation_pools_frames():
     np.testing.assert_allclose(np.asarray(two[2]), 2 * np.asarray(one[2]))
 
 
-def test_azimuthal_profile_of_a_rigid_rotation_and_a_rankine_vortex_peak():
+def test_particle_profile_hard_and_soft_bins_of_a_rankine_vortex_and_its_peak():
     w, rc = 7.0, 0.7e-3
     radii = (np.arange(10) + 0.5) * 0.2e-3  # bin centres of 10 bins out to 2 mm
     pts = np.concatenate([ring(16, R, centre=(1e-3, 2e-3), phase=0.3 * k)[0] for k, R in enumerate(radii)])
@@ -119,9 +119,12 @@ def test_azimuthal_profile_of_a_rigid_rotation_and_a_rankine_vortex_peak():
     # Rankine vortex: V = w R inside the core, w rc^2 / R outside; counter-clockwise
     vt = np.where(d < rc, w * d, w * rc**2 / d)
     v = rigid_rotation(pts, 1.0, (1e-3, 2e-3)) / d[:, None] * vt[:, None]
-    R, V, cnt = obs.azimuthal_profile(jnp.asarray(pts), jnp.asarray(v), jnp.asarray([1e-3, 2e-3]), 2e-3, 10)
-    R, V = np.asarray(R), np.asarray(V)
+    edges = jnp.linspace(0.0, 2e-3, 11)  # hard bins: 10 annuli out to 2 mm
+    V, cnt, reff = observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), centre=jnp.asarray([1e-3, 2e-3]),
+                                            edges=edges)
+    R, V = np.asarray(0.5 * (edges[1:] + edges[:-1])), np.asarray(V)
     np.testing.assert_allclose(R, radii, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(reff), radii, rtol=1e-5)  # each ring's mean radius
     exact = np.where(radii < rc, w * radii, w * rc**2 / radii)
     np.testing.assert_allclose(V, exact, rtol=1e-4)
     np.testing.assert_array_equal(np.asarray(cnt), 16)
@@ -132,6 +135,32 @@ def test_azimuthal_profile_of_a_rigid_rotation_and_a_rankine_vortex_peak():
     Vg, _, _ = observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), jnp.asarray(radii), 1e-5,
                                         centre=jnp.asarray([1e-3, 2e-3]))
     np.testing.assert_allclose(np.asarray(Vg), exact, rtol=1e-3)
+
+    # per-frame centre of mass (default), several frames, an empty outer bin
+    V2, cnt2, _ = observe.particle_profile(jnp.asarray(np.stack([pts, pts + 1e-4])), jnp.asarray(np.stack([v, v])),
+                                           edges=jnp.linspace(0.0, 2.2e-3, 12))
+    np.testing.assert_allclose(np.asarray(V2[:10]), exact, rtol=1e-4)
+    assert float(cnt2[10]) == 0 and float(V2[10]) == 0.0
+
+
+def test_particle_profile_components_of_a_spiral_flow():
+    """v_theta = w r, v_r = s r, |v| = sqrt(w^2 + s^2) r about the centre of mass, soft and hard bins."""
+    w, s_ = 5.0, -2.0
+    radii = (np.arange(6) + 0.5) * 0.2e-3
+    pts = np.concatenate([ring(24, R, phase=0.1 * k)[0] for k, R in enumerate(radii)])
+    v = np.stack([-w * pts[:, 1] + s_ * pts[:, 0], w * pts[:, 0] + s_ * pts[:, 1]], -1)
+    expect = {"v_theta": w * radii, "v_r": s_ * radii, "speed": np.hypot(w, s_) * radii}
+    for comp, ex in expect.items():
+        Vs, _, _ = observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), jnp.asarray(radii), 1e-5, component=comp)
+        np.testing.assert_allclose(np.asarray(Vs), ex, rtol=1e-4)
+        Vh, cnt, _ = observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), edges=jnp.linspace(0.0, 1.2e-3, 7),
+                                              component=comp)
+        np.testing.assert_allclose(np.asarray(Vh), ex, rtol=1e-4)
+        np.testing.assert_array_equal(np.asarray(cnt), 24)
+    with pytest.raises(ValueError):
+        observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), jnp.asarray(radii))  # no width, no edges
+    with pytest.raises(ValueError):
+        observe.particle_profile(jnp.asarray(pts), jnp.asarray(v), component="vorticity", edges=jnp.ones(3))
 
 
 def test_slipping_factor():

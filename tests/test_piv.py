@@ -503,6 +503,12 @@ def test_particle_observation_operators_solid_body():
     # solid body: V = W r exactly at the weighted mean radius (float32 rounding: 1e-5)
     np.testing.assert_allclose(V, W * reff, rtol=1e-5)
     assert np.all(reff > rk)  # the 2-D outward shift of soft radial bins
+    Vs, _, _ = observe.particle_profile(jnp.asarray(pos), jnp.asarray(vel), rk, 0.03e-3, centre=jnp.zeros(2),
+                                        component="speed")
+    np.testing.assert_allclose(Vs, W * reff, rtol=1e-5)  # |v| = W r as well
+    Vr, _, _ = observe.particle_profile(jnp.asarray(pos), jnp.asarray(vel), rk, 0.03e-3, centre=jnp.zeros(2),
+                                        component="v_r")
+    np.testing.assert_allclose(Vr, 0.0, atol=1e-5 * W * rk.max())  # no radial flow
     # differentiable: d V(r_k) / d (scale of velocities) = V / scale
     g = jax.grad(lambda s: observe.particle_profile(jnp.asarray(pos), s * jnp.asarray(vel), rk,
                                                     0.03e-3, centre=jnp.zeros(2))[0].sum())(1.0)

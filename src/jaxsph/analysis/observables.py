@@ -15,7 +15,7 @@ Positions r and velocities v are (..., N, 2) in-plane arrays [m], [m/s]; leading
   (omega_z < -threshold, seen from +z), N- counter-clockwise (omega_z > threshold); 0 when
   no particle spins.
 * azimuthal profile V(R): mean of v_theta = (z x rhat) . v over particles binned by their
-  distance R from a centre.
+  distance R from a centre: ``observe.particle_profile`` (hard or soft bins).
 * velocity correlation C(R) = <v_i . v_j>_{|r_i - r_j| in bin} / <|v|^2> (i != j).
 * slipping factor alpha_s = V_p / (omega a), omega = 2 pi f (paper Fig. 8b).
 * vortex eye: the colloid centre of mass per frame (paper Fig. 10) and the peak of its
@@ -100,26 +100,6 @@ def spinner_imbalance(omega, threshold=0.0, soft_scale=None):
 
 def _sig(x):
     return 1.0 / (1.0 + jnp.exp(-x))
-
-
-def azimuthal_profile(r, v, centre, r_max, n_bins=20):
-    """Binned azimuthal velocity V(R) about ``centre`` (2,) [m] out to ``r_max`` [m].
-
-    Pools all leading axes (frames). Returns (R_mid (n_bins,) [m], V (n_bins,) [m/s],
-    counts (n_bins,)); V is 0 in empty bins.
-    """
-    d = (r - jnp.asarray(centre)).reshape(-1, 2)
-    vv = v.reshape(-1, 2)
-    rad = jnp.linalg.norm(d, axis=-1)
-    rad_safe = jnp.where(rad > 0, rad, 1.0)
-    v_theta = jnp.where(rad > 0, (d[:, 0] * vv[:, 1] - d[:, 1] * vv[:, 0]) / rad_safe, 0.0)
-    edges = jnp.linspace(0.0, r_max, n_bins + 1)
-    idx = jnp.clip(jnp.searchsorted(edges, rad, side="right") - 1, 0, n_bins)
-    idx = jnp.where(rad >= r_max, n_bins, idx)  # overflow bin, dropped
-    sums = jnp.zeros(n_bins + 1, v.dtype).at[idx].add(v_theta)[:n_bins]
-    counts = jnp.zeros(n_bins + 1, v.dtype).at[idx].add(1.0)[:n_bins]
-    prof = jnp.where(counts > 0, sums / jnp.where(counts > 0, counts, 1.0), 0.0)
-    return 0.5 * (edges[1:] + edges[:-1]), prof, counts
 
 
 def velocity_correlation(r, v, r_max, n_bins=20):

@@ -8,9 +8,10 @@ Two kinds of functions live here:
     velocities around each grid node, width ~ the PIV interrogation window; or
     ``bin_average``: plain per-cell averages, differentiable in the velocities only),
     then time-averaged with the kernel weights (``time_average_grid``);
-  - an azimuthal velocity profile V(r) about the vortex centre (``particle_profile``), with
+  - a radial profile of V_theta, V_r or |v| about the vortex centre (``particle_profile``),
     the centre taken per frame as the colloid centre of mass (the vortex eye wanders, paper
-    Fig. 10) and soft (Gaussian) radial bins so V(r) is smooth in the positions.
+    Fig. 10); soft (Gaussian) radial bins keep it smooth in the positions, hard bins
+    (``edges``) give plain per-annulus means.
 * **Data side (numpy)** -- vorticity of a PIV field, the vortex centre located from the
   data (``find_vortex_centre``: vorticity-weighted centroid refined by a least-squares
   solid-body fit u = -W (y - yc), v = W (x - xc) over the core), and the binned azimuthal
@@ -28,7 +29,7 @@ import numpy as np
 
 from jaxsph.analysis.piv import PIVField, RadialProfile, time_average
 
-__all__ = ["grid_average", "bin_average", "time_average_grid", "particle_profile",
+__all__ = ["grid_average", "bin_average", "time_average_grid", "particle_profile", "PROFILE_COMPONENTS",
            "azimuthal_velocity", "vorticity", "find_vortex_centre", "field_profile"]
 
 _TINY = 1e-30
@@ -87,27 +88,50 @@ def azimuthal_velocity(pos, vel, centre):
     return r, vt
 
 
-def particle_profile(pos, vel, r_centres, width, centre=None):
-    """Azimuthal velocity profile V(r) of particles, pooled over frames.
+PROFILE_COMPONENTS = ("v_theta", "v_r", "speed")
 
-    pos, vel: (T, N, 2) [m], [m/s] (or (N, 2) for one frame). r_centres: (K,) radii [m] at
-    which V is evaluated; width: Gaussian radial-bin standard deviation [m]. centre: (2,)
-    or (T, 2) [m]; default: the per-frame centre of mass of the particles.
-    Returns (V (K,) [m/s], weight (K,), r_eff (K,) [m]): V(r_k) = sum_{t,i} g_ik V_theta,ti /
-    sum g_ik with g_ik = exp(-(r_ti - r_k)^2 / (2 width^2)), and r_eff the same weighted mean
-    of the radii. In 2-D the particle count grows with r, so r_eff > r_k by ~width^2 / r_k:
-    compare V with data at r_eff (or keep width << r). Differentiable in pos and vel.
+
+def particle_profile(pos, vel, r_centres=None, width=None, centre=None, *, edges=None, component="v_theta"):
+    """Radial profile of a particle velocity component about a centre, pooled over frames.
+
+    pos, vel: (T, N, 2) [m], [m/s] (or (N, 2) for one frame). centre: (2,) or (T, 2) [m];
+    default: the per-frame centre of mass of the particles. component: "v_theta" (azimuthal,
+    + counter-clockwise), "v_r" (radial, + outwards) or "speed" (|v|).
+    Bins, one of:
+      soft: r_centres (K,) [m] and width [m]: weights g_ik = exp(-(r_i - r_k)^2 / (2 width^2));
+      hard: edges (K+1,) [m]: g_ik = 1 for edges[k] <= r_i < edges[k+1], else 0.
+    Returns (V (K,) [m/s], weight (K,) (the particle count for hard bins), r_eff (K,) [m]):
+    V_k = sum_i g_ik c_i / sum_i g_ik (0 in an empty bin) and r_eff the same mean of the
+    radii. In 2-D the particle count grows with r, so soft bins have r_eff > r_k by
+    ~width^2 / r_k: compare V with data at r_eff (or keep width << r). Differentiable in pos
+    and vel (hard bins: in vel only).
     """
+    if (edges is None) == (r_centres is None or width is None):
+        raise ValueError("particle_profile: give r_centres and width (soft bins) or edges (hard bins)")
+    if component not in PROFILE_COMPONENTS:
+        raise ValueError(f"particle_profile: component {component!r} not in {PROFILE_COMPONENTS}")
     if pos.ndim == 2:
         pos, vel = pos[None], vel[None]
     if centre is None:
         centre = pos.mean(axis=1)  # (T, 2)
     centre = jnp.broadcast_to(centre, (pos.shape[0], 2))[:, None, :]
     r, vt = azimuthal_velocity(pos, vel, centre)
-    g = jnp.exp(-0.5 * ((r.reshape(-1)[:, None] - r_centres[None, :]) / width) ** 2)
+    if component == "v_theta":
+        c = vt
+    elif component == "v_r":
+        d = pos - centre
+        c = (d[..., 0] * vel[..., 0] + d[..., 1] * vel[..., 1]) / r
+    else:
+        c = jnp.sqrt(jnp.sum(vel**2, -1) + 1e-30)
+    rf = r.reshape(-1)[:, None]
+    if edges is None:
+        g = jnp.exp(-0.5 * ((rf - r_centres[None, :]) / width) ** 2)
+    else:
+        edges = jnp.asarray(edges, r.dtype)
+        g = ((rf >= edges[None, :-1]) & (rf < edges[None, 1:])).astype(r.dtype)
     wsum = g.sum(0)
-    V = (g * vt.reshape(-1)[:, None]).sum(0) / (wsum + _TINY)
-    r_eff = (g * r.reshape(-1)[:, None]).sum(0) / (wsum + _TINY)
+    V = (g * c.reshape(-1)[:, None]).sum(0) / (wsum + _TINY)
+    r_eff = (g * rf).sum(0) / (wsum + _TINY)
     return V, wsum, r_eff
 
 

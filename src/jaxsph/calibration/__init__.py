@@ -30,7 +30,7 @@ from jaxsph.calibration.campaign import FITTABLE, PARAM_UNITS, Campaign, load_ca
 from jaxsph.calibration.fit import (METHODS, TRANSFORMS, FitResult, ParamSpec, fit, gauss_newton,
                                     gauss_newton_from, make_optimizer, residual_jacobian, to_physical,
                                     to_unconstrained, weighted_residuals)
-from jaxsph.calibration.forward import COMPONENTS, Forward, Problem, data_vectors, load_data, radial_profiles
+from jaxsph.calibration.forward import COMPONENTS, Forward, Problem, data_vectors, load_data
 from jaxsph.calibration.output import plot_result, save_result
 from jaxsph.calibration.track import (DATA_KINDS, TRACK_COLUMNS, TRACK_DOC, TRACK_FITTABLE, TRACK_UNITS, Track,
                                       TrackForward, TrackProblem, lone_roller_scene, read_track, write_track)
@@ -40,7 +40,7 @@ __all__ = ["COMPONENTS", "Campaign", "ConfigError", "DATA_KINDS", "FITTABLE", "F
            "PARAM_UNITS", "ParamSpec", "Problem", "TRACK_COLUMNS", "TRACK_DOC", "TRACK_FITTABLE", "TRACK_UNITS",
            "TRANSFORMS", "Track", "TrackForward", "TrackProblem", "add_arguments", "data_vectors", "fit",
            "gauss_newton", "gauss_newton_from", "load_campaign", "load_data", "lone_roller_scene", "main",
-           "make_optimizer", "plot_result", "radial_profiles", "read_track", "residual_jacobian", "run_campaign",
+           "make_optimizer", "plot_result", "read_track", "residual_jacobian", "run_campaign",
            "save_result", "to_physical", "to_unconstrained", "weighted_residuals", "write_track"]
 
 

@@ -10,7 +10,8 @@ with the horizon and stops carrying information. ``Forward`` therefore
 2. branches W short windows from those states, ``jax.vmap``-ed over the window axis;
 3. runs in each window a relaxation segment (differentiated, not observed) for the fast
    variables to adapt to the current parameters, then an observation segment over which the
-   observable -- radial profiles V_theta(r), V_r(r), |v|(r) (``radial_profiles``) or a PIV
+   observable -- radial profiles V_theta(r), V_r(r), |v|(r) (``analysis.observe.particle_profile``,
+   soft bins about each frame's centre of mass) or a PIV
    grid field (``analysis.observe.grid_average``), optionally plus the signed rotational
    order phi_R -- is time-averaged;
 4. bounds memory with ``jax.checkpoint`` per field period (``windows.checkpoint``).
@@ -46,7 +47,7 @@ from jaxsph.errors import ConfigError
 if TYPE_CHECKING:
     from jaxsph.calibration.campaign import Campaign
 
-COMPONENTS = ("v_theta", "v_r", "speed")  # profile components: data.path, radial_path, speed_path
+COMPONENTS = ob.PROFILE_COMPONENTS  # profile components: data.path, radial_path, speed_path
 
 
 def _window_starts(state0, params, static, spinup_periods, n_windows, gap_periods):
@@ -68,28 +69,6 @@ def _window_starts(state0, params, static, spinup_periods, n_windows, gap_period
         frames = (cat(state.r, tr.r), cat(state.u, tr.u), cat(state.omega, tr.omega), cat(state.t, tr.t))
     r, u, om, t = jax.lax.stop_gradient(frames)
     return reduced.RollerState(r=r, u=u, omega=om, t=t, key=keys)
-
-
-def radial_profiles(r, v, r_eval: dict, width):
-    """Soft-binned radial profiles of particles about each frame's centre of mass.
-
-    r, v: (T, N, 2) [m], [m/s]; r_eval: {component: radii (K,)}, components v_theta
-    (azimuthal velocity), v_r (radial velocity, + outwards) and speed (|v|). Returns the
-    concatenation of the requested profiles in COMPONENTS order [m/s].
-    """
-    cm = r.mean(axis=1, keepdims=True)
-    d = r - cm
-    rad = jnp.sqrt(jnp.sum(d**2, -1) + 1e-30)
-    comp = {"v_theta": (-d[..., 1] * v[..., 0] + d[..., 0] * v[..., 1]) / rad,
-            "v_r": (d[..., 0] * v[..., 0] + d[..., 1] * v[..., 1]) / rad,
-            "speed": jnp.sqrt(jnp.sum(v**2, -1) + 1e-30)}
-    out = []
-    for c in COMPONENTS:
-        if c not in r_eval:
-            continue
-        g = jnp.exp(-0.5 * ((rad.reshape(-1)[:, None] - r_eval[c][None, :]) / width) ** 2)
-        out.append((g * comp[c].reshape(-1)[:, None]).sum(0) / (g.sum(0) + 1e-30))
-    return jnp.concatenate(out)
 
 
 class Forward:
@@ -149,7 +128,8 @@ class Forward:
         r = traj.r[self.n_relax:]
         v = traj.v[self.n_relax:]
         if self.kind == "profile":
-            out = radial_profiles(r, v, self.r_eval, self.width)
+            out = jnp.concatenate([ob.particle_profile(r, v, self.r_eval[c], self.width, component=c)[0]
+                                   for c in COMPONENTS if c in self.r_eval])
         else:  # PIV-grid field about the colloids' centre of mass of each frame
             cm = r.mean(axis=1, keepdims=True)
             u, vv, wgt = jax.vmap(lambda p, q: ob.grid_average(p, q, self.gx, self.gy, self.width))(r - cm, v)

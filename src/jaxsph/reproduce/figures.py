@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 
 from jaxsph.analysis import observables as obs
+from jaxsph.analysis import observe
 from jaxsph.reproduce import plots
 from jaxsph.reproduce.flow import flow_note, roller_stats
 from jaxsph.reproduce.runs import Runs, describe, describe_roller
@@ -184,7 +186,10 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
     phi, mean_phi, _ = roller_stats(run)
     sign = 1.0 if mean_phi >= 0 else -1.0  # orient the profile so the vortex turns positively
     d = tr.r[h] - tr.r[h].mean(axis=1, keepdims=True)  # about each frame's centre of mass
-    R, V, cnt = (np.asarray(x) for x in obs.azimuthal_profile(d, sign * tr.v[h], np.zeros(2), 2.5e-3, 25))
+    edges = jnp.linspace(0.0, 2.5e-3, 26)
+    V, cnt, _ = (np.asarray(x) for x in observe.particle_profile(jnp.asarray(d), jnp.asarray(sign * tr.v[h]),
+                                                                 centre=jnp.zeros(2), edges=edges))
+    R = np.asarray(0.5 * (edges[1:] + edges[:-1]))
     V = np.where(cnt > 0, V, np.nan)
     i = int(np.nanargmax(V)) if np.any(np.isfinite(V)) else 0
     rp, vp = float(R[i]), float(V[i])
