@@ -783,3 +783,26 @@ def test_clock_stays_on_the_step_grid_over_long_runs():
     assert np.max(np.abs(t * 60.0 - k)) < 1e-3
     from jaxsph.analysis import observables as obs
     assert obs.stroboscopic_frames(t, 60.0).size == 800
+
+
+def test_scene_builders_choose_a_sufficient_n_sub():
+    """n_sub=None (the default): max(10, required_n_sub at the scene's field), so a built scene
+    runs as it is; an explicit integer is kept as given (also below the bound, for callers
+    that raise it over a grid); a non-integer or n_sub < 1 is a one-line ConfigError."""
+    from jaxsph import units
+    from jaxsph.reduced.scenes import DEFAULT_N_SUB
+    # 10 Hz, 75 Oe at 40 steps per period needs > 40 sub-steps (test_substep_bound_removes_spurious_rolling)
+    _, p, st = R.rollers_scene(n=1, f=10.0, h0_oe=75.0, n_periods=1, kappa=0.0)
+    need = R.required_n_sub(p, st, 10.0, units.oe_to_tesla(75.0))
+    assert need >= 40 and st.n_sub == need
+    _, p, st = R.rollers_scene(n=2, n_periods=1)  # 40 Hz, 50 Oe: 10 suffices and is kept
+    assert R.required_n_sub(p, st, p.f, p.b0) <= DEFAULT_N_SUB == st.n_sub
+    _, p, st = R.spinners_scene(2, n_periods=1, steps_per_period=10)  # coarse steps: raised
+    assert st.n_sub == R.required_n_sub(p, st, p.f, p.b0) > DEFAULT_N_SUB
+    assert R.spinners_scene(2, n_periods=1)[2].n_sub == DEFAULT_N_SUB
+    assert R.rollers_scene(n=1, f=10.0, h0_oe=75.0, n_periods=1, n_sub=3)[2].n_sub == 3
+    for bad in (0, 2.5, True):
+        with pytest.raises(ConfigError, match="n_sub"):
+            R.rollers_scene(n=1, n_periods=1, n_sub=bad)
+        with pytest.raises(ConfigError, match="n_sub"):
+            R.spinners_scene(1, n_periods=1, n_sub=bad)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -12,11 +13,32 @@ from jaxsph import units
 from jaxsph.colloids import magnetics as mag
 from jaxsph.errors import ConfigError
 from jaxsph.reduced.params import ReducedStatic, RollerState, SpinnerState, make_params
+from jaxsph.reduced.timestep import required_n_sub
 
 
 WATER_VISCOSITY = 1.0e-3  # [Pa s]
 RHO_NICKEL = 8900.0  # [kg/m^3]
 RHO_WATER = 1000.0
+DEFAULT_N_SUB = 10  # floor of the default n_sub (see choose_n_sub)
+
+
+def choose_n_sub(n_sub, params, static):
+    """n_sub of a scene builder (python int): the default, or an explicit value kept as given.
+
+    ``n_sub=None`` (the builders' default) gives max(DEFAULT_N_SUB, required_n_sub at the
+    scene's field f, b0): a run resolves the fastest rotation as built, and a setting where
+    10 sub-steps already sufficed keeps 10 (and its results). An explicit integer is used
+    unchanged, also below required_n_sub: existing settings reproduce exactly, callers that
+    treat n_sub as a minimum (the sweep, the reproduce runs) raise it over their whole grid
+    themselves, and the bound assumes a neighbour in contact, so it is conservative for a lone
+    or field-free colloid. Callers that change f or b0 after building take the maximum of
+    required_n_sub over the values they run.
+    """
+    if n_sub is None:
+        return max(DEFAULT_N_SUB, required_n_sub(params, static, params.f, params.b0))
+    if isinstance(n_sub, bool) or not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
+        raise ConfigError(f"n_sub: expected an integer >= 1 (or None: chosen from the field), got {n_sub!r}")
+    return int(n_sub)
 
 
 def random_disc_positions(n, disc_radius, min_dist, seed=0, max_tries=200000):
@@ -47,7 +69,7 @@ def _random_unit(rng, n, dim):
 
 def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5, alpha_s=0.3,
                   viscosity=WATER_VISCOSITY, alpha_t=None, alpha_r=None, kappa=None,
-                  noise=0.0, disc_radius=None, seed=0, steps_per_period=40, n_sub=10,
+                  noise=0.0, disc_radius=None, seed=0, steps_per_period=40, n_sub=None,
                   n_periods=20, record_every=None, dtype=None):
     """Rollers on a flat wall in a harmonic trap, vertical AC field (paper Table II defaults).
 
@@ -56,7 +78,9 @@ def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5,
     calibration targets); kappa from the lens (R_c = 52 mm, buoyant weight) unless given;
     moments in random directions (seeded), positions random without overlap (>= 2.2 a apart)
     in a disc of area fraction 0.1 unless ``disc_radius`` [m] is given; ``noise`` [rad^2/s]
-    isotropic rotational diffusion. Returns (RollerState, ReducedParams, ReducedStatic).
+    isotropic rotational diffusion. ``n_sub`` rotational sub-steps per step: None (default)
+    chooses a sufficient number from the field (``choose_n_sub``); an explicit value is kept.
+    Returns (RollerState, ReducedParams, ReducedStatic).
     """
     a = units.um_to_m(radius_um)
     m = units.emu_to_Am2(moment_emu)
@@ -78,14 +102,14 @@ def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5,
         omega=jnp.zeros((n, 3), dtype), t=jnp.zeros((), dtype), key=jax.random.PRNGKey(seed))
     n_steps = n_periods * steps_per_period
     static = ReducedStatic(kind="rollers", n=n, n_steps=n_steps, steps_per_period=steps_per_period,
-                           record_every=record_every or steps_per_period, n_sub=n_sub,
+                           record_every=record_every or steps_per_period, n_sub=1,
                            rotational_noise=bool(noise > 0))
-    return state, params, static
+    return state, params, dataclasses.replace(static, n_sub=choose_n_sub(n_sub, params, static))
 
 
 def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6,
                    viscosity=WATER_VISCOSITY, alpha_t=None, alpha_r=None, kappa=0.0, noise=0.0,
-                   lubrication=True, disc_radius=None, seed=0, steps_per_period=320, n_sub=10, n_periods=20,
+                   lubrication=True, disc_radius=None, seed=0, steps_per_period=320, n_sub=None, n_periods=20,
                    record_every=None, dtype=None, initial_moments="random"):
     """2D spinners at an interface, in-plane AC field along x (paper Table I defaults).
 
@@ -100,7 +124,8 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     steric contact frequency ~2.6e3 1/s), and coarser steps change the ensemble's speed.
     The setting with both phases (spinners at 50 Hz, wires at 150 Hz) is moment_emu=0.4e-6,
     alpha_r = 4 pi mu a^3, initial_moments="aligned" (a calibration; measurements in
-    docs/notes/2026-12-24-reduced-spinner-measurements.md).
+    docs/notes/2026-12-24-reduced-spinner-measurements.md). ``n_sub``: as in ``rollers_scene``
+    (None chooses a sufficient number from the field).
     Returns (SpinnerState, ReducedParams, ReducedStatic).
     """
     if initial_moments not in ("random", "aligned"):
@@ -125,6 +150,6 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
         omega=jnp.zeros((n,), dtype), t=jnp.zeros((), dtype), key=jax.random.PRNGKey(seed))
     static = ReducedStatic(kind="spinners", n=n, n_steps=n_periods * steps_per_period,
                            steps_per_period=steps_per_period,
-                           record_every=record_every or steps_per_period, n_sub=n_sub,
+                           record_every=record_every or steps_per_period, n_sub=1,
                            rotational_noise=bool(noise > 0))
-    return state, params, static
+    return state, params, dataclasses.replace(static, n_sub=choose_n_sub(n_sub, params, static))
