@@ -288,6 +288,18 @@ BAD = [
     ("phi_R outside [-1, 1]", "[data]\npath = \"d.csv\"\nphi_R = 1.5\nphi_R_sigma = 0.1\n", "data.phi_R"),
     ("phi_R without its sigma", "[data]\npath = \"d.csv\"\nphi_R = 0.5\n", "data.phi_R_sigma"),
     ("phi_R sigma not positive", "[data]\npath = \"d.csv\"\nphi_R = 0.5\nphi_R_sigma = 0.0\n", "data.phi_R_sigma"),
+    ("old name radius_um", "[model]\nradius_um = 60.0\n", "model.radius_um: renamed to model.radius (length"),
+    ("old name h0_oe", "[model]\nh0_oe = 50.0\n", "model.h0_oe: renamed to model.H0 (field"),
+    ("old name moment_emu", "[model]\nmoment_emu = 2e-5\n", "model.moment_emu: renamed to model.moment (moment"),
+    ("unknown unit", "[model]\nradius = \"60 parsec\"\n", "model.radius: unknown length unit 'parsec'"),
+    ("quantity of the wrong kind", "[model]\nH0 = \"50 um\"\n", "model.H0: unknown field unit 'um'"),
+    ("track key in a rollers campaign", "[model]\ntilt = 30.0\n", "model.tilt: unknown key; allowed: n, f, H0"),
+    ("window ranges", "[windows]\nspinup_periods = -1\n", "windows.spinup_periods: must be >= 0"),
+    ("missing data path", "[data]\nkind = \"profile\"\n", "data.path: missing required key"),
+    ("init not a number", "[params.alpha_t]\ninit = \"big\"\n", "params.alpha_t.init: must be a number"),
+    ("unknown transform", "[params.alpha_t]\ninit = 1e-6\ntransform = \"exp\"\n",
+     "params.alpha_t.transform: must be one of 'log', 'bounded', 'identity'"),
+    ("unknown params key", "[params.alpha_s]\ninit = 0.4\nstart = 1\n", "params.alpha_s.start: unknown key"),
 ]
 
 
@@ -309,6 +321,25 @@ def test_bad_campaign_configs_exit_2_with_one_line(tmp_path, capsys, label, snip
     assert rc == 2
     assert len(err) == 1 and key in err[0], err
     assert not (tmp_path / "o" / "result.h5").exists()
+
+
+def test_model_quantities_become_the_scene_keywords(tmp_path):
+    """[model] takes the sweep's names and units; Campaign.model holds the keyword arguments of
+    reduced.rollers_scene, so that the scene converts them back to the same SI values."""
+    (tmp_path / "d.csv").write_text("r [mm],V [mm/s]\n0.5,1.0\n1.0,2.0\n")
+    tail = '[data]\npath = "d.csv"\n[params.alpha_t]\ninit = 1e-6\n'
+    for model in ('radius = "60 um"\nH0 = "50 Oe"\nmoment = "2e-5 emu"\nf = "40 Hz"\ndisc_radius = "2 mm"',
+                  'radius = {value = 60, unit = "um"}\nH0 = 50\nmoment = "2e-8 A m^2"\nf = 40\ndisc_radius = 2e-3'):
+        (tmp_path / "c.toml").write_text("[model]\n" + model + "\n" + tail)
+        camp = C.load_campaign(tmp_path / "c.toml")
+        assert camp.model == {"radius_um": 60.0, "h0_oe": 50.0, "moment_emu": pytest.approx(2e-5, rel=1e-15),
+                              "f": 40.0, "disc_radius": 2e-3}
+    # a bare SI radius keeps its exact value through the scene's um -> m conversion
+    (tmp_path / "c.toml").write_text("[model]\nradius = 6e-5\n" + tail)
+    assert C.load_campaign(tmp_path / "c.toml").model["radius_um"] * 1e-6 == 6e-5
+    bundled = C.load_campaign(Path(__file__).resolve().parents[1] / "calibrate" / "rollers_vortex.toml")
+    assert bundled.model == {"n": 32, "f": 40.0, "h0_oe": 50.0, "radius_um": 60.0, "moment_emu": 2e-5,
+                             "noise": 0.5, "disc_radius": 2e-3, "seed": 0, "steps_per_period": 40, "n_sub": 10}
 
 
 def test_campaign_file_not_found(tmp_path, capsys):

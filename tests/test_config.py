@@ -57,6 +57,12 @@ BAD = [
     ("unphysical-scene-value", _edit(GOOD, "n = 16", "n = 16\nre = -5.0"), "scene.re"),
     ("force_dt-without-dt", _edit(GOOD, "t_end = 0.01", "t_end = 0.01\nforce_dt = true"), "time.force_dt"),
     ("dt-above-stability-limit", _edit(GOOD, "t_end = 0.01", "t_end = 0.01\ndt = 0.005"), "time.dt"),
+    ("dt-unknown-string", _edit(GOOD, "t_end = 0.01", "t_end = 0.01\ndt = 'fast'"),
+     "time.dt: must be number or \"auto\", got string 'fast'"),
+    ("dt-longer-than-t_end", _edit(GOOD, "t_end = 0.01", "t_end = 0.01\ndt = 0.5"), "time.dt"),
+    ("checkpoint-zero", _edit(GOOD, "checkpoint_every = 20", "checkpoint_every = 0"), "output.checkpoint_every"),
+    ("scene-not-a-table", 'scene = "taylor_green"\n[time]\nt_end = 0.01\n', "scene: must be a table"),
+    ("empty-file", "", "the file is empty"),
 ]
 
 
@@ -78,6 +84,18 @@ def test_missing_config_file(tmp_path, capsys):
     rc = run_cli(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o.h5")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "nope.toml" in err[0]
+
+
+@pytest.mark.parametrize("setup, message", [
+    (lambda p: p.mkdir(), "is a directory"),
+    (lambda p: p.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe"), "not a text file"),
+])
+def test_unreadable_config_file_one_line_exit_2(tmp_path, capsys, setup, message):
+    cfg = tmp_path / "cfg.toml"
+    setup(cfg)
+    rc = run_cli(["run", str(cfg), "--out", str(tmp_path / "o.h5"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and message in err[0], err
 
 
 def test_resolved_config_fills_defaults_and_round_trips():

@@ -92,3 +92,43 @@ def test_reference_lists_every_key_with_bounds_and_default():
     row = next(line for line in md.splitlines() if line.startswith("| `radius`"))
     assert '"60 um"' in row and "> 0" in row and "6e-05" in row
     assert "| `H0` |" in md and "required" in md.split("| `H0` |")[1].splitlines()[0]
+
+
+def test_accepted_strings_bounds_and_missing_key_summary():
+    dt = S.Key("dt", "float", "auto", "time step", low=0.0, open_low=True, unit="s", accept=("auto",))
+    assert dt.check("time.dt", "auto") == "auto" and dt.check("time.dt", 1) == 1.0
+    with pytest.raises(ConfigError, match=r"^time.dt: must be number or \"auto\", got string 'fast'$"):
+        dt.check("time.dt", "fast")
+    with pytest.raises(ConfigError, match=r"^time.dt: must be > 0 s, got -1.0$"):
+        dt.check("time.dt", -1.0)
+    phi = S.Key("phi_R", "float", None, low=-1.0, high=1.0)
+    with pytest.raises(ConfigError, match=r"^data.phi_R: must be >= -1 and <= 1, got 1.5$"):
+        phi.check("data.phi_R", 1.5)
+    time = S.Table("time", (S.Key("t_end", "float", S.REQUIRED, "simulated end time", low=0.0,
+                                  open_low=True, unit="s"),))
+    with pytest.raises(ConfigError, match=r"^time.t_end: missing required key \(number > 0 s; simulated end time\)$"):
+        S.check_table(time, {})
+
+
+def test_unknown_key_scope_and_renamed_through_a_document():
+    track = S.Table("model", (S.Key("lam", "float", 2.0),), scope=" for data.kind = 'track'")
+    with pytest.raises(ConfigError, match=r"^model.n: unknown key for data.kind = 'track'; allowed: lam$"):
+        S.check_table(track, {"n": 4})
+    with pytest.raises(ConfigError, match=r"^model.h0_oe: renamed to model.H0 \(field"):
+        S.check_document({"model": {"h0_oe": 50.0}}, [MODEL], renamed={"model": {"h0_oe": "H0"}})
+
+
+def test_infinite_bound_quantity_and_default_shown_in_its_unit():
+    r_max = S.Key("r_max", "length", math.inf, low=0.0, high=math.inf)
+    assert r_max.check("data.r_max", math.inf) == math.inf and r_max.check("data.r_max", "2 mm") == pytest.approx(2e-3)
+    md = S.reference_markdown([("E", "e", [S.Table("model", (S.Key("H0", "field", 5e-3, "amplitude"),))], ())])
+    assert '`"50 Oe"`' in md
+
+
+def test_committed_reference_is_the_generated_one():
+    """docs/config_reference.md is ``python -m jaxsph.schema`` output: regenerate it after
+    changing a declaration (or a scene builder's signature)."""
+    from pathlib import Path
+
+    committed = (Path(__file__).resolve().parents[1] / S.REFERENCE_PATH).read_text(encoding="utf-8")
+    assert committed == S.config_reference(), "regenerate: python -m jaxsph.schema > docs/config_reference.md"

@@ -84,6 +84,13 @@ def test_batched_equals_unbatched(small_cfg):
     ("[grid]\nf = []\n", "grid.f"),
     ("[time]\nn_periods = 2\nwindow_periods = 5\n", "window_periods"),
     ("not toml = = =", "TOML"),
+    ("[params]\nradius_um = 60.0\n", "params.radius_um: renamed to params.radius"),
+    ("[params]\nmoment = 2\n[time]\nn_sub = 0\n", "time.n_sub: must be >= 1"),
+    ("[grid]\nH0 = [25, '50 Oe']\n", "grid.H0[1]: must be a number"),
+    ("[phases]\ngas = [30, 50]\n", "phases: give all of gas, flock, vortex"),
+    ("[phases]\ngas = [30, 50, 1]\nflock = [40, 50]\nvortex = [60, 50]\n", "phases.gas: expected [f_Hz, H0_Oe]"),
+    ("[phases]\ngas = [0, 50]\nflock = [40, 50]\nvortex = [60, 50]\n", "phases.gas[0]: must be > 0"),
+    ("", "the file is empty"),
 ])
 def test_bad_config_one_line_exit_2(tmp_path, capsys, text, match):
     p = tmp_path / "bad.toml"

@@ -34,8 +34,10 @@ float). Physical ranges of scene arguments are checked by the builder itself, wh
 defaults filled in, and serialises back to TOML (``to_toml``) and JSON (``to_json``): that
 text is what the output file stores, and loading it again gives the same config.
 
-Every problem raises ``jaxsph.errors.ConfigError`` with a one-line message that starts with
-the dotted key (``time.t_end: ...``) and says what is allowed.
+[time] and [output] are declared in ``TIME`` and ``OUTPUT`` with ``jaxsph.schema`` (the one
+validator of every TOML file jaxsph reads; reference: docs/config_reference.md). Every problem
+raises ``jaxsph.errors.ConfigError`` with a one-line message that starts with the dotted key
+(``time.t_end: ...``) and says what is allowed.
 """
 
 from __future__ import annotations

@@ -102,11 +102,10 @@ class Key:
         if isinstance(v, float) and not math.isfinite(v) and not (v == math.inf and self.high == math.inf):
             raise ConfigError(f"{where}: must be finite, got {v!r}")
         unit = f" {self.unit or BARE_UNIT.get(self.kind, '')}".rstrip()
-        if self.low is not None and (v < self.low or (self.open_low and v == self.low)):
-            rel = ">" if self.open_low else ">="
-            raise ConfigError(f"{where}: must be {rel} {self.low:g}{unit}, got {v!r}")
-        if self.high is not None and v > self.high:
-            raise ConfigError(f"{where}: must be <= {self.high:g}{unit}, got {v!r}")
+        below = self.low is not None and (v < self.low or (self.open_low and v == self.low))
+        above = self.high is not None and v > self.high
+        if below or above:
+            raise ConfigError(f"{where}: must be {' and '.join(self.bounds().split(', '))}{unit}, got {v!r}")
         return v
 
     def describe(self) -> str:
@@ -120,6 +119,12 @@ class Key:
             return "one of " + ", ".join(f"`{c}`" for c in self.choices)
         return {"float": "number", "int": "integer", "bool": "true / false", "str": "string",
                 "floats": "array of numbers", "ints": "array of integers"}[self.kind]
+
+    def summary(self) -> str:
+        """What the key is and takes, in one phrase: "number > 0 s; simulated end time"."""
+        unit = f" {self.unit}" if self.unit and self.bounds() else ""
+        text = " ".join(s for s in (self.describe(), self.bounds() + unit) if s)
+        return f"{text}; {self.doc}" if self.doc else text
 
     def bounds(self) -> str:
         lo = "" if self.low is None else (">" if self.open_low else ">=") + f" {self.low:g}"
@@ -187,7 +192,7 @@ def check_table(table: Table, given, *, renamed=None) -> dict:
         if key.name in given:
             out[key.name] = key.check(where, given[key.name])
         elif key.default is REQUIRED:
-            raise ConfigError(f"{where}: missing required key ({key.describe()})")
+            raise ConfigError(f"{where}: missing required key ({key.summary()})")
         else:
             out[key.name] = key.default
     return out
@@ -209,7 +214,7 @@ def check_document(raw: dict, tables: Sequence[Table], *, top_keys: Sequence[Key
     for k in top.values():
         if k.name not in out:
             if k.default is REQUIRED:
-                raise ConfigError(f"{k.name}: missing required key ({k.describe()})")
+                raise ConfigError(f"{k.name}: missing required key ({k.summary()})")
             out[k.name] = k.default
     for t in tables:
         if t.name not in raw:

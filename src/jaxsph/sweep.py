@@ -22,7 +22,8 @@ averaged over the last ``window_periods`` field periods:
 and writes ``DIR/sweep.h5`` (h5py; arrays of shape (n_f, n_H0), the grids, the config
 text) and ``DIR/phase_diagram.png`` (matplotlib, Agg).
 
-Config (TOML; lab units as "<value> <unit>" strings, see units.parse_quantity)::
+Config (TOML; the tables are declared in ``TABLES`` with ``jaxsph.schema``, reference in
+docs/config_reference.md; quantities as "<value> <unit>" strings or bare SI numbers)::
 
     [model]   kind = "rollers" | "spinners", n = 64, seed = 0
     [params]  radius = "60 um", moment = "2e-5 emu", alpha_s = 0.3, viscosity = "1 mPa s",
