@@ -142,10 +142,11 @@ def test_shear_spin_fine():
 
 
 @pytest.mark.slow
-def test_rotating_disk_torque_fine():
-    """a = 8 dx, R_o = 3 a: within 5 % of the circular-Couette torque (measured 2.7 % low; 8.7 % at
-    a = 4 dx, 9.0 % at 6 dx)."""
-    res = vc.rotating_sphere(n_radius=8)
+def test_rotating_disk_torque_at_the_case_defaults():
+    """The 2D case at its defaults, a = 8 dx, R_o = 3 a: within 5 % of the circular-Couette torque
+    (measured 2.7 % low; 8.7 % at a = 4 dx, 9.0 % at 6 dx, 4.9 % at 7 dx)."""
+    res = vc.rotating_sphere()
+    assert (res["dim"], res["n_radius"], res["outer_ratio"]) == (2, 8, 3.0)
     assert res["passed"], res
 
 

@@ -22,8 +22,8 @@ drag on the body is G (1 - c) tau, hence K_sim = F_drag / ((1 - c) scale U).
 
 Nondimensional units: a = 1, rho0 = 1, nu = 1 (see ``scenes.colloid_cases``); a = n_radius dx.
 The 5 % tolerances are met at moderate resolution for the drag and sedimentation cases (a = 4 dx)
-and need a finer sphere for the rotating body (a = 8 dx in 2D, 5 dx in 3D): the member-particle
-torque of a rotating body converges at first order in dx. Measured values per resolution are in
+and need a finer sphere for the rotating body (a = 8 dx in 2D, 5 dx in 3D, the defaults of
+``rotating_sphere``): the member-particle torque of a rotating body converges at first order in dx. Measured values per resolution are in
 docs/notes/2026-12-24-core-history.md.
 """
 
@@ -82,8 +82,14 @@ def couette_torque(omega, mu, a, ro, dim):
     return 8 * math.pi * mu * omega * a**3 * ro**3 / (ro**3 - a**3)
 
 
+# the case's body resolution unless set: the coarsest within 5 % with margin (2D, R_o = 3 a:
+# 2.7 % at a = 8 dx, 4.9 % at 7 dx, 9.0 % at 6 dx; 3D, R_o = 2.5 a: 2.5 % at 5 dx, 7.4 % at 4 dx)
+ROTATING_SPHERE_DEFAULTS = {2: {"n_radius": 8}, 3: {"n_radius": 5, "outer_ratio": 2.5}}
+
+
 def rotating_sphere(**overrides):
-    sc, a, opts = _build(colloid_cases.rotating_sphere, overrides, {"t_end": 0.0})
+    defaults = ROTATING_SPHERE_DEFAULTS.get(overrides.get("dim", 2), {})
+    sc, a, opts = _build(colloid_cases.rotating_sphere, {**defaults, **overrides}, {"t_end": 0.0})
     dim = sc.static.dim
     ro, om, mu = a["outer_ratio"], a["omega"], a["rho0"] * a["nu"]
     # default: 0.4 R_o^2 / nu, several decay times of the slowest mode (~(R_o - a)^2 / (pi^2 nu))
