@@ -181,7 +181,7 @@ def read_text(path, *, columns=None, delimiter=None, length_unit=None, velocity_
     columns: optional {role: header name or 0-based index}, roles x, y, u, v, flags, mask,
     valid. flags > 0 (OpenPIV: 1 invalid, 2 interpolated; ``accept_interpolated`` keeps 2)
     and mask != 0 mark invalid vectors; valid == 0 marks invalid vectors.
-    length_unit / velocity_unit: override or supply the units (see module docstring);
+    length_unit / velocity_unit: override or supply the units (allowed: ``piv.field``);
     px-based units need m_per_px [m/px] and dt_frame [s] or fps.
     """
     where = str(path)
