@@ -6,6 +6,7 @@ committed without outputs; nothing here writes them back.
 """
 
 import pathlib
+import re
 
 import pytest
 
@@ -24,6 +25,19 @@ def test_notebooks_present_and_without_outputs():
         for cell in nb.cells:
             if cell.cell_type == "code":
                 assert not cell.outputs and cell.execution_count is None, f"{name}: commit without outputs"
+
+
+def test_notebooks_leave_the_backend_alone_and_use_public_names():
+    """No matplotlib.use (the harness sets MPLBACKEND; Jupyter shows plots inline) and no
+    private attribute of a module or object (``X._name``; NamedTuple ``_replace`` is public)."""
+    private = re.compile(r"\b[A-Za-z_][A-Za-z0-9_]*\._(?!replace\b|asdict\b|fields\b)[A-Za-z]")
+    for name in NOTEBOOKS:
+        nb = nbformat.read(NB_DIR / name, as_version=4)
+        for cell in nb.cells:
+            if cell.cell_type == "code":
+                assert "matplotlib.use(" not in cell.source, f"{name}: leave the backend to the caller"
+                hit = private.search(cell.source)
+                assert hit is None, f"{name}: private name {hit.group(0)!r}"
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
