@@ -193,7 +193,12 @@ def scene_kwargs(model: dict) -> dict:
 
 @dataclasses.dataclass
 class Campaign:
-    """A validated campaign: resolved tables, parameter specs, data and file locations."""
+    """A validated campaign: resolved tables, parameter specs, data and file locations.
+
+    model: the [model] keys given, as keyword arguments of the scene builder
+    (``reduced.rollers_scene``: radius_um, h0_oe, moment_emu, ...; data.kind = "track":
+    ``lone_roller_scene``); the builder's defaults stand for the others.
+    """
 
     name: str
     source: Path
