@@ -47,7 +47,6 @@ import inspect
 import json
 import math
 import typing
-from pathlib import Path
 
 from jaxsph import schema as S
 from jaxsph.errors import ConfigError
