@@ -213,14 +213,9 @@ def test_rollers_phase_order_heading_4x4():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known shortfall of the reduced model with Table II values: a lone roller is a damped "
-    "parametric pendulum that rolls persistently only for Lambda = m B0/(I w^2) <~ 4 and "
-    "w tau ~ 1 (plus narrow tongues); the grid has Lambda = 12-3300, w tau = 0.13-0.81 "
-    "(136, 0.54 at 40 Hz, 50 Oe). Measured after the contact, sub-step and dipole-field "
-    "fixes (these settings): |phi_R|(10 Hz; H0 = 10, 25, 50, 75) = 0.36, 0.24, 0.68, 0.54 "
-    "(dipole-coupled rolling at 0.8 mm/s at 50-75 Oe), |phi_R|(40 Hz, 50 Oe) = 0.11, "
-    "(60 Hz, 50 Oe) = 0.13: no gas -> flock -> vortex order"))
+@pytest.mark.xfail(strict=True, reason="with Table II values a lone reduced roller rocks instead of rolling over the "
+                   "grid, and the rollers show no gas -> flock -> vortex order "
+                   "(docs/notes/2026-12-24-reduced-roller-measurements.md)")
 def test_rollers_phase_order_4x4():
     """Gas at low f (|phi_R| < 0.15 at 10 Hz), collective rotation at high f (|phi_R| > 0.3
     at 40-60 Hz for H0 = 50 Oe): the paper's order, Table II defaults, N = 64, 100 periods.

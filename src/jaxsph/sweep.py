@@ -20,7 +20,7 @@ averaged over the last ``window_periods`` field periods:
   threshold 1 % of the field's angular frequency)
 
 and writes ``DIR/sweep.h5`` (h5py; arrays of shape (n_f, n_H0), the grids, the config
-text) and ``DIR/phase_diagram.png`` (matplotlib, Agg).
+text) and ``DIR/phase_diagram.png`` (matplotlib, without pyplot).
 
 Config (TOML; the tables are declared in ``TABLES`` with ``jaxsph.schema``, reference in
 docs/config_reference.md; quantities as "<value> <unit>" strings or bare SI numbers)::
@@ -57,6 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsph.analysis import observables as obs
+from jaxsph import plotting
 from jaxsph import reduced as R
 from jaxsph import schema as S
 from jaxsph import units
@@ -339,13 +340,8 @@ def write_outputs(out_dir, cfg: SweepConfig, f_values, h0_values, metrics, confi
         fh.attrs["settings"] = repr(cfg)
     os.replace(tmp, h5_path)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     keys = ["phi_R", "flock_order", "speed"] + (["imbalance"] if "imbalance" in metrics else [])
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
+    fig, axes = plotting.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
     for ax, k in zip(axes[0], keys):
         data = metrics[k] * (1e3 if k == "speed" else 1.0)
         im = ax.imshow(data.T, origin="lower", aspect="auto", cmap="viridis",
@@ -359,7 +355,7 @@ def write_outputs(out_dir, cfg: SweepConfig, f_values, h0_values, metrics, confi
     fig.tight_layout()
     png = os.path.join(out_dir, "phase_diagram.png")
     fig.savefig(png, dpi=110)
-    plt.close(fig)
+    plotting.close(fig)
     return h5_path, png
 
 

@@ -1,4 +1,4 @@
-"""Calibration output: ``result.h5`` (h5py) and ``model_vs_data.png`` (matplotlib, Agg).
+"""Calibration output: ``result.h5`` (h5py) and ``model_vs_data.png`` (matplotlib, without pyplot).
 
 Each file is written under a temporary name in the target directory and renamed when
 complete, so a crash never leaves a file that looks finished.
@@ -10,9 +10,9 @@ import os
 from pathlib import Path
 
 import h5py
-import matplotlib
 import numpy as np
 
+from jaxsph import plotting
 from jaxsph.calibration.fit import FitResult
 
 def _atomic(path: Path):
@@ -66,11 +66,8 @@ def save_result(out_dir, result: FitResult, curves: dict, *, campaign: str, conf
 
 def plot_result(path, result: FitResult, curves: dict):
     """Model vs data (left) and loss history (right), written atomically as PNG."""
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt  # after the backend is chosen
-
     xs, ys = curves.get("x_scale", 1.0), curves.get("y_scale", 1.0)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (a, b) = plotting.subplots(1, 2, figsize=(10, 4))
     x = np.asarray(curves["x"]) * xs
     segs = curves.get("segments") or [("", slice(0, x.size))]
     for k, (lab, sl) in enumerate(segs):
@@ -103,7 +100,7 @@ def plot_result(path, result: FitResult, curves: dict):
         fig.savefig(tmp, dpi=110, format="png")
         os.replace(tmp, path)
     finally:
-        plt.close(fig)
+        plotting.close(fig)
         if tmp.exists():
             tmp.unlink()
     return Path(path)

@@ -1,4 +1,4 @@
-"""PNG plots of the reproduced figures (matplotlib, Agg): ``figN(..., out_dir)`` writes the figure's PNG
+"""PNG plots of the reproduced figures (matplotlib, without pyplot): ``figN(..., out_dir)`` writes the figure's PNG
 into out_dir and returns its file name (positions in mm or radii, velocities in mm/s, as labelled)."""
 
 from __future__ import annotations
@@ -6,18 +6,15 @@ from __future__ import annotations
 import math
 import os
 
-import matplotlib
 import numpy as np
 
+from jaxsph import plotting
 from jaxsph.analysis import observables as obs
 from jaxsph.reproduce.settings import FLOW_HEIGHT, spin_threshold
 
 def _plt():
-    """pyplot on the Agg backend (selected here, at the first plot, not at import)."""
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # after the backend is chosen
-
-    return plt
+    """The pyplot-free figure helpers (no backend is switched)."""
+    return plotting
 
 
 def _save(fig, out_dir, name):
@@ -234,7 +231,7 @@ def fig11(data, out_dir):
     for k, (phase, (t, c)) in enumerate(data.items()):
         ax, hx = axes[0, k], axes[1, k]
         n = c.shape[1]
-        cols = plt.cm.viridis(np.linspace(0, 1, n))
+        cols = plt.colormap("viridis")(np.linspace(0, 1, n))
         for i in range(n):
             ax.plot(t, c[:, i], ".", ms=1.5, color=cols[i])
         ax.set_ylim(-1.05, 1.05)
