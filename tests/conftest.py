@@ -8,7 +8,7 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before anything loads OpenBLAS (jaxsph.reduced)
 # the CLI's persistent compilation cache (under the home directory) stays off in tests; its rules
-# are checked in tests/test_cli_run.py. The tests' own cache is below: temporary, one per run.
+# are checked in tests/cli/test_cli_run.py. The tests' own cache is below: temporary, one per run.
 os.environ.setdefault("JAXSPH_CACHE_DIR", "")
 
 import shutil  # noqa: E402

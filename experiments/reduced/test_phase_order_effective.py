@@ -2,7 +2,7 @@
 
 Effective inertia and rotational drag alone (experiments/reduced/sweep_rollers_phases.toml, no
 heading alignment) give no vortex; the supported setting is calibrate/sweep_rollers_heading.toml
-(tests/test_sweep.py::test_rollers_phase_order_heading_4x4). Run with
+(tests/workflows/test_sweep.py::test_rollers_phase_order_heading_4x4). Run with
 
     python -m pytest -q -m slow experiments/reduced/test_phase_order_effective.py
 """

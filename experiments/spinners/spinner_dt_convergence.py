@@ -5,7 +5,7 @@ Prints one JSON object. Three measurements (``reduced.spinners_scene``, 25 Oe):
 * ``restitution`` -- two spinners, no field, antiparallel moments side by side (they attract,
   no torque), released at rest 3 a apart: rebound / approach relative speed of the head-on
   collision, per steps per period (float64). This is the number the translation step must
-  resolve (tests/test_reduced.py::test_spinner_collision_restitution_is_resolved): 0.81
+  resolve (tests/reduced/test_reduced.py::test_spinner_collision_restitution_is_resolved): 0.81
   converged without the squeeze film (--no-lubrication), 0.087 with it (the default).
 * ``ensemble`` -- N spinners at f: mean |period-mean velocity| over the second half, mean
   |period-mean spin| / (2 pi f), bond order <cos 2 theta> of pairs closer than 2.5 a and bonds

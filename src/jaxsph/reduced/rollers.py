@@ -71,7 +71,7 @@ def rotational_substeps(t_xy, w_z, u0, omega0, noise, t0, h, e, b0, f, moment, a
     (2N x 2N) and (N x N) matrices inside the loop, one outer product per sub-step. Here the
     field's derivative with respect to the matrices, dB_s = dT u_s, is formed for all sub-steps
     at once from the primal directions u_s and enters the tangent loop as an added field, so
-    its transpose is again one matrix product. Same derivative (tests/test_reduced_pass.py).
+    its transpose is again one matrix product. Same derivative (tests/reduced/test_reduced_pass.py).
     """
     return _rotational_scan(t_xy, w_z, u0, omega0, noise, t0, h, e, b0, f, moment, alpha_r)[0]
 

@@ -35,7 +35,7 @@ def required_n_sub(params, static, f, b0, target=ROTATION_STEP_TARGET):
 
     h = dt/n_sub, dt = static.dt or 1/(f steps_per_period). Under-resolved sub-steps
     (rate * h ~ 0.9) made lone rollers lock into spurious persistent rolling; 0.25 keeps a
-    factor ~2 margin (tests/test_reduced.py::test_substep_bound_removes_spurious_rolling).
+    factor ~2 margin (tests/reduced/test_reduced.py::test_substep_bound_removes_spurious_rolling).
     """
     rate = rotation_rate(float(params.moment), float(b0), float(params.inertia), float(params.alpha_r),
                          float(params.radius), static.overdamped)

@@ -2,7 +2,7 @@
 
 Every kernel is written as W(r, h) = sigma_d / h^d * f(q) with q = r / h, zero for
 q >= support. The normalisation sigma_d makes the integral of W over space equal to one
-(checked numerically in tests/test_kernels.py).
+(checked numerically in tests/sph/test_kernels.py).
 
 | name       | support (in h) | f(q)                                                  | sigma_2D      | sigma_3D      |
 |------------|----------------|-------------------------------------------------------|---------------|---------------|

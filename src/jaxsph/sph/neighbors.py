@@ -17,7 +17,7 @@ from jax-md's in three ways, each measured on that scene (benchmarks/bench_neigh
 - candidate coordinates gathered as whole cell rows of a structure-of-arrays table, not one by
   one, and distances computed once (jax-md computes them twice);
 - particles visited in cell order, in blocks (``lax.map``), so the working set stays small.
-The neighbour sets are the same as jax-md's (tests/test_neighbors.py); only their order
+The neighbour sets are the same as jax-md's (tests/sph/test_neighbors.py); only their order
 within a row differs, which changes sums by round-off. ``NeighborSettings(rebuild="jax-md")``
 switches back.
 

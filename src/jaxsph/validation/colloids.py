@@ -190,7 +190,7 @@ def hasimoto_drag(conc):
     superficial velocity (volume flux / tau). With the flow driven by a body force g on the fluid
     alone (periodic pressure), G = rho g, so F = rho g tau = F_drag / (1 - c_solid).
     Checked against S&A's Table 1 (their numerical solution): F/(mu U) = 15.56 at c = 0.05 and
-    24.83 at c = 0.1, reproduced by 4 pi K within 0.1 % (tests/test_colloid_validation.py)."""
+    24.83 at c = 0.1, reproduced by 4 pi K within 0.1 % (tests/validation/test_colloid_validation.py)."""
     return 1.0 / (-0.5 * math.log(conc) - 0.738 + conc - 0.887 * conc**2 + 2.038 * conc**3)
 
 

@@ -196,7 +196,7 @@ def test_rotating_sphere_3d_coarse_sign_and_size():
 
 
 # ----------------------------------------------------------------------------- momentum
-# linear momentum to round-off with free rotation, 2D and 3D: tests/test_rigid.py
+# linear momentum to round-off with free rotation, 2D and 3D: tests/colloids/test_rigid.py
 
 
 def spin_down(dim, n_steps):

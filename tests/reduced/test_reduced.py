@@ -694,7 +694,7 @@ def test_uncoupled_heading_flock_keeps_the_lone_rollers_states(x64):
 
     from jaxsph import sweep
 
-    toml = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+    toml = os.path.join(os.path.dirname(__file__), "..", "..", "calibrate", "sweep_rollers_heading.toml")
     n_periods = 160
     cfg = dataclasses.replace(sweep.load_config(toml), n=16, n_periods=n_periods, f=(40.0,), H0=(50.0,))
     s0, p, st = sweep.build_model(cfg, dtype=jnp.float64)

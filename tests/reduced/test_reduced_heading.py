@@ -4,7 +4,7 @@ The turning rate against hand-computed values for a pair and for a roller in the
 sign conventions (a roller turns toward its neighbour's rolling and toward the lens force),
 that the option is off by default and zero strengths reproduce the model, differentiability
 and vmap, and the config plumbing. Float64 unless stated. The 4x4 phase order it gives is
-tests/test_sweep.py::test_rollers_phase_order_heading_4x4.
+tests/workflows/test_sweep.py::test_rollers_phase_order_heading_4x4.
 """
 
 import dataclasses
@@ -22,7 +22,7 @@ from jaxsph.errors import ConfigError
 
 A = 60e-6
 Z = jnp.array([0.0, 0.0, 1.0])
-HEADING_CFG = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+HEADING_CFG = os.path.join(os.path.dirname(__file__), "..", "..", "calibrate", "sweep_rollers_heading.toml")
 
 
 @pytest.fixture(autouse=True)

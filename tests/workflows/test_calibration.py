@@ -337,7 +337,7 @@ def test_model_quantities_become_the_scene_keywords(tmp_path):
     # a bare SI radius keeps its exact value through the scene's um -> m conversion
     (tmp_path / "c.toml").write_text("[model]\nradius = 6e-5\n" + tail)
     assert C.load_campaign(tmp_path / "c.toml").model["radius_um"] * 1e-6 == 6e-5
-    bundled = C.load_campaign(Path(__file__).resolve().parents[1] / "calibrate" / "rollers_vortex.toml")
+    bundled = C.load_campaign(Path(__file__).resolve().parents[2] / "calibrate" / "rollers_vortex.toml")
     assert bundled.model == {"n": 32, "f": 40.0, "h0_oe": 50.0, "radius_um": 60.0, "moment_emu": 2e-5,
                              "noise": 0.5, "disc_radius": 2e-3, "seed": 0, "steps_per_period": 40, "n_sub": 10}
 
@@ -393,7 +393,7 @@ def test_main_job_gradient_matches_central_differences(x64):
     (calibrate/rollers_vortex.toml: 32 rollers, 12 one-period windows, 40 steps x 10
     sub-steps per period): d loss/d z vs central differences, float64, at the start values,
     1e-3 relative per parameter."""
-    camp = C.load_campaign(Path(__file__).resolve().parents[1] / "calibrate" / "rollers_vortex.toml")
+    camp = C.load_campaign(Path(__file__).resolve().parents[2] / "calibrate" / "rollers_vortex.toml")
     prob = C.Problem(camp, dtype=jnp.float64)
     specs = camp.specs
     _assert_loss_gradient_matches_fd(prob, specs)
@@ -539,7 +539,7 @@ def test_full_model_campaign_runs_end_to_end(tmp_path, capsys):
     """jaxsph calibrate calibrate/roller_full_model.toml on the bundled full-model track: fits,
     writes its result, and the fitted slip equals the data's window-mean V / (Omega a) (the
     reduced lone roller has V = alpha_s a Omega exactly) to 3 %."""
-    toml = Path(__file__).resolve().parents[1] / "calibrate" / "roller_full_model.toml"
+    toml = Path(__file__).resolve().parents[2] / "calibrate" / "roller_full_model.toml"
     rc = _cli(["calibrate", str(toml), "--no-progress", "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out
     assert rc == 0, out

@@ -62,7 +62,7 @@ def test_rotating_disk_torque_coarse():
     """Disk spun at fixed Omega in a circular outer wall (R_o = 3 a), a = 4 dx: torque within 10 % of
     4 pi mu Omega a^2 R_o^2 / (R_o^2 - a^2) (measured 8.7 % low: the lattice disk's no-slip surface
     sits inside r = a at this resolution; 2.7 % at a = 8 dx, the 5 % acceptance resolution, in
-    tests/test_colloid_validation.py)."""
+    tests/validation/test_colloid_validation.py)."""
     res = validation_colloids.rotating_sphere(n_radius=4)
     assert res["error"] < 0.10, res
     assert res["torque"] > 0
@@ -124,7 +124,7 @@ def test_messages_are_one_line():
         assert "\n" not in str(e.value)
 
 
-# shear spin, Stokes drag and the periodic-array references: tests/test_colloid_validation.py
+# shear spin, Stokes drag and the periodic-array references: tests/validation/test_colloid_validation.py
 
 
 def test_3d_colloids_conserve_momentum_and_keep_unit_quaternions():

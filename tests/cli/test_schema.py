@@ -130,5 +130,5 @@ def test_committed_reference_is_the_generated_one():
     changing a declaration (or a scene builder's signature)."""
     from pathlib import Path
 
-    committed = (Path(__file__).resolve().parents[1] / S.REFERENCE_PATH).read_text(encoding="utf-8")
+    committed = (Path(__file__).resolve().parents[2] / S.REFERENCE_PATH).read_text(encoding="utf-8")
     assert committed == S.config_reference(), "regenerate: python -m jaxsph.schema > docs/config_reference.md"

@@ -19,7 +19,7 @@ from jaxsph.scenes import REGISTRY
 from jaxsph import driver
 import jaxsph
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "taylor_green_2d.toml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "taylor_green_2d.toml"
 
 SMALL = """
 [scene]

@@ -114,7 +114,7 @@ def test_missing_config_file(capsys):
 
 def test_example_config_loads():
     here = os.path.dirname(__file__)
-    cfg = S.load_config(os.path.join(here, "..", "calibrate", "sweep_rollers.toml"))
+    cfg = S.load_config(os.path.join(here, "..", "..", "calibrate", "sweep_rollers.toml"))
     assert cfg.kind == "rollers" and cfg.n == 64 and cfg.f == (10.0, 20.0, 40.0, 60.0)
 
 
@@ -191,7 +191,7 @@ def test_rollers_phase_order_heading_4x4():
     0.94-0.95. ~35 s on 2 cores."""
     import dataclasses
 
-    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml"))
+    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "..", "calibrate", "sweep_rollers_heading.toml"))
     S.clear_runner_cache()
     before = S.trace_count()
     runs = []
@@ -222,7 +222,7 @@ def test_rollers_phase_order_4x4():
     Moving the lone-roller threshold into the grid with effective I and alpha_r does not fix
     it either (experiments/reduced/test_phase_order_effective.py): without the heading
     alignment term nothing turns a roller's heading toward the tangential direction in the trap."""
-    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers.toml"))
+    cfg = S.load_config(os.path.join(os.path.dirname(__file__), "..", "..", "calibrate", "sweep_rollers.toml"))
     import dataclasses
     cfg = dataclasses.replace(cfg, n_periods=100, window_periods=30)
     s0, base, st = S.build_model(cfg)

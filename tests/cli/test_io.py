@@ -275,7 +275,7 @@ WRITE_FOREVER = """
 import sys
 import numpy as np
 from jaxsph import io as jio
-from tests.test_io import _toy, _toy_config, _St
+from tests.cli.test_io import _toy, _toy_config, _St
 paths = jio.OutputPaths.for_output(sys.argv[1])
 state, params = _toy(n=20000)
 w = jio.OutputWriter.create(paths, config=_toy_config(), static=_St(), params=params, state=state,
@@ -298,7 +298,7 @@ def test_partial_file_survives_sigkill_during_writes(tmp_path):
     import time
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     for trial in range(3):
         out = tmp_path / f"w{trial}.h5"
         proc = subprocess.Popen([sys.executable, "-c", WRITE_FOREVER, str(out)], cwd=root,

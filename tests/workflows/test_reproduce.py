@@ -143,7 +143,7 @@ def test_fig7_rollers_show_gas_flock_vortex_small(tmp_path):
     assert len(v) == 3 and all(x.startswith("met") for x in v), v
 
 
-HEADING_TOML = os.path.join(os.path.dirname(__file__), "..", "calibrate", "sweep_rollers_heading.toml")
+HEADING_TOML = os.path.join(os.path.dirname(__file__), "..", "..", "calibrate", "sweep_rollers_heading.toml")
 
 
 @pytest.fixture(scope="module")

@@ -108,7 +108,7 @@ def test_colloid_scene_bad_option_exit_2(tmp_path, capsys, key, value, match):
 def test_bundled_colloid_examples_are_valid_configs(name, scene):
     from pathlib import Path
 
-    cfg = load_config(Path(__file__).resolve().parents[1] / "examples" / name)
+    cfg = load_config(Path(__file__).resolve().parents[2] / "examples" / name)
     assert cfg.scene_name == scene
     assert cfg.t_end > 0
     if name == "single_roller_friction.toml":  # the example is reproduce's setting, three field periods
