@@ -1,4 +1,4 @@
-"""What every benchmark script does with its result: print it as JSON, and write it to a file."""
+"""What every benchmark and experiment script does with its result: print it as JSON, and write it to a file."""
 
 from __future__ import annotations
 
