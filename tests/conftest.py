@@ -6,7 +6,7 @@ Float32 is the default everywhere; tests that need float64 (gradient checks) use
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before anything loads OpenBLAS (jaxsph.reduced)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before anything loads OpenBLAS (see jaxsph.process)
 # the CLI's persistent compilation cache (under the home directory) stays off in tests; its rules
 # are checked in tests/cli/test_cli_run.py. The tests' own cache is below: temporary, one per run.
 os.environ.setdefault("JAXSPH_CACHE_DIR", "")
