@@ -36,10 +36,11 @@ STEPS = {"roller_pair": 100, "ensemble": 20, "fluid_box": 50}
 def _scene(case):
     from jaxsph.validation import rollers as VR
     from jaxsph.scenes import roller_cases
+    from jaxsph.scenes.wall_model import WallModel
     from jaxsph.sph.timestep import colloid_time_step_limits
 
     if case == "roller_pair":
-        kw = dict(n_radius=3, box_z=5.0, pair=True, wall_friction=1.24, omega_tau=9.0, lam=2.0)
+        kw = dict(n_radius=3, box_z=5.0, pair=True, wall=WallModel(wall_friction=1.24), omega_tau=9.0, lam=2.0)
         sc = roller_cases.single_roller(**kw)
         drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=9.0, b0=1.0)  # the scene defaults
         return sc, VR.roller_dt(sc, drv)[0]

@@ -61,9 +61,11 @@ def run(closure: bool, conserve: bool, periods: int, n_colloids: int, n_lateral:
     from jaxsph.validation import rollers as VR
     from jaxsph.sph.fluid import tait_pressure
     from jaxsph.scenes import roller_cases
+    from jaxsph.scenes.wall_model import WallModel
 
-    sc = roller_cases.roller_ensemble(n_colloids=n_colloids, n_lateral=n_lateral, pressure_closure=closure,
-                                      conserve_volume=conserve, background_pressure=background_pressure)
+    wall = WallModel(lid_contact=True, pressure_closure=closure, conserve_volume=conserve,
+                     background_pressure=background_pressure)
+    sc = roller_cases.roller_ensemble(n_colloids=n_colloids, n_lateral=n_lateral, wall=wall)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)  # the scene's
     dt, _ = VR.roller_dt(sc, drv)
     per_period = int(math.ceil(1.0 / drv["freq"] / dt))

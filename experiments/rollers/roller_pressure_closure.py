@@ -44,6 +44,7 @@ def main():
     import jax.numpy as jnp
 
     from jaxsph.scenes import roller_cases
+    from jaxsph.scenes.wall_model import WallModel
 
     rows = []
     for nr in a.n_radius:
@@ -57,7 +58,7 @@ def main():
         for bz in (3.0, 5.0):
             for name, on in (("plain", False), ("closure", True)):
                 sc = roller_cases.single_roller(n_radius=nr, box_x=4.0, box_y=4.0, box_z=bz, heading=0.0,
-                                                pressure_closure=on)
+                                                wall=WallModel(pressure_closure=on))
                 row["buoyancy"][f"{name}_lid_{bz:g}a"] = _force_z(sc) / rho_g_v
         row["wall_s"] = time.perf_counter() - t0
         rows.append(row)

@@ -58,10 +58,13 @@ def main():
     from jaxsph.scenes import roller_cases
     from jaxsph.colloids import contact, rigid
 
-    sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, wall_friction=a.friction, omega_tau=a.omega_tau,
-                                    box_z=a.box_z, box_x=a.box_x, heading=a.heading, lam=a.lam,
-                                    friction_load_max=a.friction_load_max, pressure_closure=a.pressure_closure,
-                                    conserve_volume=a.conserve_volume, background_pressure=a.background_pressure)
+    from jaxsph.scenes.wall_model import WallModel
+
+    wall = WallModel(wall_friction=a.friction, friction_load_max=a.friction_load_max,
+                     pressure_closure=a.pressure_closure, conserve_volume=a.conserve_volume,
+                     background_pressure=a.background_pressure)
+    sc = roller_cases.single_roller(n_radius=a.n_radius, pair=True, omega_tau=a.omega_tau, box_z=a.box_z,
+                                    box_x=a.box_x, heading=a.heading, lam=a.lam, wall=wall)
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=a.lam, omega_tau=a.omega_tau, b0=1.0)
     dt, _ = VR.roller_dt(sc, drv)
     period = 1.0 / drv["freq"]

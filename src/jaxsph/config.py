@@ -23,7 +23,11 @@ of the builder ``run_scenes()[name]``, read with ``inspect.signature``, so the
 builder is the only place that schema lives. A builder argument's annotation gives its type
 (``int``, ``float``, ``str``, ``bool``, ``typing.Literal[...]``, or a tuple/list of those);
 without an annotation the type of its default is used; an argument without a default is a
-required key.
+required key. An argument whose type is a frozen dataclass (the roller scenes' ``wall``, a
+``scenes.wall_model.WallModel``) is a sub-table, ``[scene.wall]``, whose keys are the
+dataclass's fields, typed and defaulted the same way (the defaults are the fields of the
+argument's default value); it reaches the builder as that dataclass, and the resolved config
+holds it as a sub-table with every field filled in.
 
 Type rules: TOML integers are accepted where a float is expected (and stored as floats);
 nothing else is converted (``50.0`` is not an int, ``1`` is not a bool, ``"1e-4"`` is not a
@@ -62,7 +66,8 @@ CHECKPOINT_FACTOR = 10  # default checkpoint_every = CHECKPOINT_FACTOR * snapsho
 SCENE = S.Table("scene", required=True, open=True,
                 doc="`name`: a fluid scene of `jaxsph.scenes.REGISTRY` or a colloid scene of "
                     "`jaxsph.scenes.COLLOID_SCENES`; the other keys are the keyword arguments of that "
-                    "scene's builder (listed per scene below).")
+                    "scene's builder (listed per scene below); an argument that is a dataclass (the roller "
+                    "scenes' `wall`) is a sub-table, `[scene.wall]`, of its fields.")
 TIME = S.Table("time", (
     S.Key("t_end", "float", S.REQUIRED, "simulated end time", low=0.0, open_low=True, unit="s"),
     S.Key("dt", "float", "auto", "time step; \"auto\": the acoustic/viscous/force stability limit of "
@@ -84,10 +89,13 @@ class RunConfig:
 
     resolved: {"scene": {...}, "time": {...}, "output": {...}} with every default filled in.
     source: the file it came from ("<string>" when parsed from text).
+    tables: {argument: dataclass} of the scene's sub-table arguments (``[scene.wall]``), set by
+    ``validate``; ``scene_kwargs`` builds them.
     """
 
     resolved: dict
     source: str = "<string>"
+    tables: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     @property
     def scene_name(self) -> str:
@@ -95,8 +103,17 @@ class RunConfig:
 
     @property
     def scene_kwargs(self) -> dict:
-        """Keyword arguments for the scene builder (TOML arrays passed as tuples)."""
-        return {k: _as_tuple(v) for k, v in self.resolved["scene"].items() if k != "name"}
+        """Keyword arguments for the scene builder (TOML arrays passed as tuples, sub-tables as
+        their dataclass)."""
+        out = {}
+        for k, v in self.resolved["scene"].items():
+            if k == "name":
+                continue
+            if k in self.tables and isinstance(v, dict):
+                out[k] = self.tables[k](**{f: _as_tuple(x) for f, x in v.items()})
+            else:
+                out[k] = _as_tuple(v)
+        return out
 
     @property
     def t_end(self) -> float:
@@ -165,7 +182,11 @@ def validate(raw: dict, *, source: str = "<string>", registry=None) -> RunConfig
         "time": _check_time(doc["time"]),
         "output": _check_output(doc["output"]),
     }
-    return RunConfig(resolved=resolved, source=source)
+    tables = {k: kind[1] for k, (kind, _) in scene_schema(registry[resolved["scene"]["name"]]).items()
+              if _is_table(kind)}
+    cfg = RunConfig(resolved=resolved, source=source, tables=tables)
+    cfg.scene_kwargs  # builds each sub-table's dataclass: its own checks run now
+    return cfg
 
 
 def _validate_scene(table: dict, registry) -> dict:
@@ -183,12 +204,54 @@ def _validate_scene(table: dict, registry) -> dict:
                               + _alts(["name", *schema]))
     out = {"name": name}
     for key, (kind, default) in schema.items():
-        if key in table:
+        if _is_table(kind):
+            out[key] = _check_table(f"scene.{key}", table.get(key, {}), kind[1], default)
+        elif key in table:
             out[key] = _check_type(f"scene.{key}", table[key], kind)
         elif default is inspect.Parameter.empty:
             raise ConfigError(f"scene.{key}: missing required key of scene {name!r} ({_describe(kind)})")
         else:
             out[key] = _plain(default)
+    return out
+
+
+def _is_table(kind) -> bool:
+    return isinstance(kind, tuple) and kind[0] == "table"
+
+
+def table_schema(cls, default=None) -> dict:
+    """``{field: (type, default)}`` of a sub-table dataclass; defaults from ``default`` (an
+    instance: the builder argument's default) or else the fields' own."""
+    hints = typing.get_type_hints(cls)
+    given = isinstance(default, cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        if given:
+            d = getattr(default, f.name)
+        else:
+            d = f.default if f.default is not dataclasses.MISSING else inspect.Parameter.empty
+        out[f.name] = (_kind_of(hints.get(f.name, inspect.Parameter.empty), d), d)
+    return out
+
+
+def _check_table(key: str, value, cls, default) -> dict:
+    """A sub-table of a dataclass-typed argument: known keys, typed values, defaults filled in."""
+    if isinstance(value, cls):  # a dataclass passed in Python (validate of a built dict)
+        value = {f.name: getattr(value, f.name) for f in dataclasses.fields(cls)}
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key}: must be a table ([{key}]), got {_tname(value)} {value!r}")
+    schema = table_schema(cls, default)
+    for sub in value:
+        if sub not in schema:
+            raise ConfigError(f"{key}.{sub}: unknown key; allowed: " + ", ".join(schema))
+    out = {}
+    for sub, (kind, d) in schema.items():
+        if sub in value:
+            out[sub] = _check_type(f"{key}.{sub}", value[sub], kind)
+        elif d is inspect.Parameter.empty:
+            raise ConfigError(f"{key}.{sub}: missing required key ({_describe(kind)})")
+        else:
+            out[sub] = _plain(d)
     return out
 
 
@@ -221,8 +284,9 @@ def _check_output(output: dict) -> dict:
 def scene_schema(builder) -> dict:
     """``{argument: (type, default)}`` of a scene builder's keyword arguments.
 
-    ``type`` is ``int``, ``float``, ``str``, ``bool``, ``("literal", values)`` or
-    ``("seq", element_type)``; ``default`` is ``inspect.Parameter.empty`` for a required one.
+    ``type`` is ``int``, ``float``, ``str``, ``bool``, ``("literal", values)``,
+    ``("seq", element_type)`` or ``("table", dataclass)`` (a sub-table: ``table_schema``);
+    ``default`` is ``inspect.Parameter.empty`` for a required one.
     """
     try:
         sig = inspect.signature(builder, eval_str=True)
@@ -243,24 +307,39 @@ def scene_reference_markdown(registry=None) -> str:
     lines = []
     for name in sorted(registry):
         lines += [f"### `[scene]` name = \"{name}\"", "", "| key | type | default |", "|---|---|---|"]
+        subs = []
         for key, (kind, default) in scene_schema(registry[name]).items():
-            if default is inspect.Parameter.empty:
-                shown = "required"
-            elif default is None:
-                shown = "unset"
-            else:
-                shown = "`" + _toml_value(_plain(default)).replace("|", "\\|") + "`"
-            lines.append(f"| `{key}` | {_describe(kind)} | {shown} |")
+            if _is_table(kind):
+                lines.append(f"| `{key}` | {_describe(kind)} | the `[scene.{key}]` table below |")
+                subs.append((key, table_schema(kind[1], default)))
+                continue
+            lines.append(f"| `{key}` | {_describe(kind)} | {_shown(default)} |")
         lines.append("")
+        for key, sub in subs:
+            lines += [f"`[scene.{key}]` of `{name}`:", "", "| key | type | default |", "|---|---|---|"]
+            lines += [f"| `{k}` | {_describe(kind)} | {_shown(d)} |" for k, (kind, d) in sub.items()]
+            lines.append("")
     return "\n".join(lines)
 
 
+def _shown(default) -> str:
+    if default is inspect.Parameter.empty:
+        return "required"
+    if default is None:
+        return "unset"
+    return "`" + _toml_value(_plain(default)).replace("|", "\\|") + "`"
+
+
 def _kind_of(annotation, default):
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
+        return ("table", annotation)
     if annotation is inspect.Parameter.empty or isinstance(annotation, str):
         if default is inspect.Parameter.empty or default is None:
             return "any"
         if isinstance(default, (tuple, list)):
             return ("seq", _kind_of(inspect.Parameter.empty, default[0]) if default else "any")
+        if dataclasses.is_dataclass(default) and not isinstance(default, type):
+            return ("table", type(default))
         return type(default) if type(default) in (bool, int, float, str) else "any"
     if annotation in (bool, int, float, str):
         return annotation
@@ -319,6 +398,8 @@ def _describe(kind) -> str:
         return "one of " + _alts(kind[1])
     if isinstance(kind, tuple) and kind[0] == "seq":
         return f"an array of {_describe(kind[1]).removeprefix('a ').removeprefix('an ')}s"
+    if _is_table(kind):
+        return f"a table ({kind[1].__name__})"
     return "any value"
 
 
@@ -353,16 +434,27 @@ def _one_line(exc) -> str:
 
 
 def to_toml(resolved: dict) -> str:
-    """Serialise a resolved config (tables of scalars and arrays) to TOML text."""
+    """Serialise a resolved config (tables of scalars and arrays, a table's dict values as its
+    sub-tables ``[scene.wall]``) to TOML text."""
     lines = []
-    for table, values in resolved.items():
+
+    def table(name, values):
         if lines:
             lines.append("")
-        lines.append(f"[{table}]")
+        lines.append(f"[{name}]")
+        subs = []
         for key, value in values.items():
             if value is None:  # TOML has no null; a None default means "not set"
                 continue
+            if isinstance(value, dict):
+                subs.append((f"{name}.{_toml_key(key)}", value))
+                continue
             lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+        for sub in subs:
+            table(*sub)
+
+    for name, values in resolved.items():
+        table(_toml_key(name), values)
     return "\n".join(lines) + "\n"
 
 

@@ -151,3 +151,65 @@ def test_toml_writer_escapes_strings():
     res = {"scene": {"name": 'we"ird\nname\\'}, "time": {"t_end": 1e-5, "x": float("inf")}}
     assert tomllib.loads(to_toml(res)) == res
     assert to_toml(res).count("\n") == 6  # two tables, a blank line between
+
+
+ROLLER_WALL = """
+[scene]
+name = "single_roller"
+pair = true
+
+[scene.wall]
+wall_friction = 0.94
+friction_load_max = 1
+pressure_closure = true
+background_pressure = 0
+
+[time]
+t_end = 1.0
+"""
+
+
+def test_scene_wall_sub_table_round_trips_and_reaches_the_builder_as_a_wall_model():
+    """A dataclass-typed builder argument (``wall``: a WallModel) is the sub-table [scene.wall]:
+    typed like other keys (ints for floats), defaults filled in from the argument's default,
+    written back as [scene.wall] by to_toml / to_json, and built into a WallModel."""
+    from jaxsph.scenes.wall_model import WallModel
+
+    cfg = parse_config(ROLLER_WALL)
+    wall = cfg.resolved["scene"]["wall"]
+    assert wall == {**WallModel().kwargs(), "wall_friction": 0.94, "friction_load_max": 1.0,
+                    "pressure_closure": True, "background_pressure": 0.0}
+    assert isinstance(wall["friction_load_max"], float) and isinstance(wall["background_pressure"], float)
+    assert cfg.scene_kwargs["wall"] == WallModel(wall_friction=0.94, friction_load_max=1.0, pressure_closure=True)
+    text = cfg.to_toml()
+    assert "\n[scene.wall]\n" in text and tomllib.loads(text)["scene"]["wall"] == wall
+    again = parse_config(text)
+    assert again.resolved == cfg.resolved and again.scene_kwargs == cfg.scene_kwargs
+    assert json.loads(cfg.to_json())["scene"]["wall"] == wall
+    # an unset cap is left out of the TOML and comes back unset; roller_ensemble's default lid contact is on
+    ens = parse_config('[scene]\nname = "roller_ensemble"\n[time]\nt_end = 1.0\n')
+    assert ens.resolved["scene"]["wall"]["lid_contact"] is True and ens.scene_kwargs["wall"].lid_contact is True
+    assert "friction_load_max" not in ens.to_toml() and parse_config(ens.to_toml()).resolved == ens.resolved
+
+
+@pytest.mark.parametrize("wall,message", [
+    ("foo = 1", "scene.wall.foo: unknown key; allowed: lubrication, h_res, wall_friction, friction_load_max, "
+                "lid_contact, pressure_closure, conserve_volume, background_pressure"),
+    ('wall_friction = "0.9"', "scene.wall.wall_friction: must be a float (an integer is accepted), got string '0.9'"),
+    ("conserve_volume = 1", "scene.wall.conserve_volume: must be a boolean (true or false), got integer 1"),
+    ("h_res = -1", "scene.wall.h_res = -1.0: must be a finite number >= 0"),
+    ('lubrication = "grease"', "scene.wall.lubrication = 'grease': allowed values are off, film, stokes"),
+    ("wall_friction = -1", "contact wall friction = -1.0: the friction coefficient zeta must be a finite number >= 0"),
+])
+def test_bad_scene_wall_values_are_one_line_errors(tmp_path, capsys, wall, message):
+    text = ROLLER_WALL.replace("wall_friction = 0.94", wall)
+    with pytest.raises(ConfigError) as e:
+        parse_config(text)
+    assert str(e.value).startswith(message) and "\n" not in str(e.value)
+    p = tmp_path / "run.toml"
+    p.write_text(text)
+    assert cli.main(["run", str(p), "--out", str(tmp_path / "o.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    with pytest.raises(ConfigError, match=r"^scene\.wall: must be a table"):
+        parse_config('[scene]\nname = "single_roller"\nwall = 3\n[time]\nt_end = 1.0\n')

@@ -115,7 +115,7 @@ def test_bundled_colloid_examples_are_valid_configs(name, scene):
         from jaxsph import reproduce
         from jaxsph.scenes import roller_cases
 
-        for k, v in reproduce.FULL_ROLLER_SETTING:
+        for k, v in reproduce.FULL_ROLLER_SETTING:  # the [scene.wall] table arrives as the preset's WallModel
             assert cfg.scene_kwargs[k] == v
         drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=cfg.scene_kwargs["omega_tau"], b0=1.0)
         assert cfg.t_end == pytest.approx(3.0 / drv["freq"], rel=1e-3)

@@ -1,6 +1,7 @@
 """Rollers on the bottom wall in the full model: wall contact, time-step limits, the
 single_roller scene and case, gradients through a coarse 3D roller."""
 
+import dataclasses
 import math
 
 import jax
@@ -15,6 +16,7 @@ from jaxsph.sph import neighbors, timestep
 from jaxsph import validation
 from jaxsph.errors import ConfigError
 from jaxsph.scenes import roller_cases
+from jaxsph.scenes.wall_model import WallModel
 from jaxsph.driver import colloids_outside_walls
 from jaxsph.scenes import colloid_cases
 from jaxsph.validation.colloids import advance_recorded
@@ -262,7 +264,7 @@ def test_wall_rolling_speed_at_the_rest_gap_matches_stokes_theory():
     the case (numbers: docs/notes/2026-12-24-roller-validation-runs.md)."""
     res = validation.CASES["wall_rolling"]()
     assert res["passed"], res
-    old = validation.CASES["wall_rolling"](h_res=1 / 3)
+    old = validation.CASES["wall_rolling"](wall=WallModel(h_res=1 / 3))
     assert not old["passed"] and old["U_over_omega_a"] < res["U_over_omega_a"]  # the case tells them apart
 
 
@@ -336,12 +338,15 @@ def test_wall_rolling_scene_holds_the_height_and_rolls_forward():
     np.testing.assert_allclose(om, np.tile([0.0, 0.5, 0.0], (len(om), 1)), atol=1e-7)
 
 
-@pytest.mark.parametrize("kw,match", [(dict(drive="roll"), "drive"), (dict(lubrication="friction"), "lubrication"),
-                                      (dict(h_res=0.9, lubrication="stokes"), "h_res"), (dict(box_z=2.0), "box_z"),
+@pytest.mark.parametrize("kw,match", [(dict(drive="roll"), "drive"), (dict(wall=dict(lubrication="friction")), "lubrication"),
+                                      (dict(wall=dict(h_res=0.9, lubrication="stokes")), "h_res"), (dict(box_z=2.0), "box_z"),
                                       (dict(drive="translate"), "pair"), (dict(box_x=6.0), "box_x")])
 def test_wall_rolling_bad_input(kw, match):
-    with pytest.raises(ConfigError, match=match) as e:
-        roller_cases.wall_rolling(**kw)
+    with pytest.raises(ConfigError, match=match) as e:  # a bad wall value is refused by the WallModel
+        roller_cases.wall_rolling(**{k: WallModel(**v) if k == "wall" else v for k, v in kw.items()})
+    assert "\n" not in str(e.value)
+    with pytest.raises(ConfigError, match="WallModel") as e:
+        roller_cases.wall_rolling(wall={"h_res": 0.5})
     assert "\n" not in str(e.value)
 
 
@@ -403,14 +408,17 @@ def test_friction_load_cap_holds_the_factor_below_the_rest_load_and_lets_it_fade
     np.testing.assert_allclose(float(F_free[0, 0] / F_cap[0, 0]), (1.1 / 1.02) ** 25, rtol=1e-10)
     np.testing.assert_allclose(contact.friction_coefficients(1.02, 1.0, capped, 1.0)[0], 0.7 * 6 * math.pi,
                                rtol=1e-12)
-    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, wall_friction=0.7,
-                                    friction_load_max=1.0)
+    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5,
+                                    wall=WallModel(wall_friction=0.7, friction_load_max=1.0))
     assert float(sc.ext.wall.friction_load_max) == 1.0
     assert roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5,
-                                      wall_friction=0.7).ext.wall.friction_load_max is None
+                                      wall=WallModel(wall_friction=0.7)).ext.wall.friction_load_max is None
     for bad in (0.5, float("inf"), "x"):
         with pytest.raises(ConfigError, match="friction_load_max") as e:
             contact.make_wall(0.0, 10.0, friction=0.7, friction_height=1.1, friction_load_max=bad)
+        assert "\n" not in str(e.value)
+        with pytest.raises(ConfigError, match="friction_load_max") as e:
+            WallModel(wall_friction=0.7, friction_load_max=bad)
         assert "\n" not in str(e.value)
 
 
@@ -437,7 +445,7 @@ def test_contact_friction_enters_the_time_step_and_bad_values_are_refused():
     kw = dict(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5)
     sc0 = roller_cases.single_roller(**kw)
     assert sc0.ext.wall.friction is None
-    sc = roller_cases.single_roller(wall_friction=200.0, **kw)
+    sc = roller_cases.single_roller(wall=WallModel(wall_friction=200.0), **kw)
     np.testing.assert_allclose(float(sc.ext.wall.friction_height), contact.rest_height(1.0, 10.0, 1.0), rtol=1e-6)
     w = 2 * math.pi * float(sc.ext.freq)
     lim0, lim = (timestep.colloid_time_step_limits(s.state, s.params, s.static, s.bodies, s.ext, speed=w)
@@ -452,7 +460,7 @@ def test_contact_friction_enters_the_time_step_and_bad_values_are_refused():
     np.testing.assert_allclose(lim["contact_damping"], 0.5 * min(M / (ct + gt), I / (cr + gr)), rtol=1e-5)
     for bad, match in ((-1.0, "friction"), (float("nan"), "friction")):
         with pytest.raises(ConfigError, match=match) as e:
-            roller_cases.single_roller(wall_friction=bad, **kw)
+            roller_cases.single_roller(wall=WallModel(wall_friction=bad), **kw)
         assert "\n" not in str(e.value)
     with pytest.raises(ConfigError, match="friction_height") as e:
         contact.make_wall(0.0, 1.0, friction=0.5)
@@ -579,8 +587,6 @@ def test_pressure_closure_removes_the_push_of_a_uniform_pressure_into_the_wall()
     """A uniform pressure exerts no net force on a closed body. No SPH fluid particle fits in the
     rest gap under a sphere near the wall (0.096 a < dx), so the plain pair-force reaction pushes a
     held sphere down by ~0.5 a^2 per unit of pressure; pressure_closure removes it (rigid docstring)."""
-    import dataclasses
-
     sc = roller_cases.wall_rolling(n_radius=2, gap=0.096, drive="spin_held", omega=1e-6, box_x=8.0, box_y=4.0,
                                    box_z=3.0, c_ratio=1e7, pair=False)
     sc = sc._replace(params=sc.params._replace(p_background=jnp.asarray(1.0, sc.params.c0.dtype)))
@@ -600,23 +606,23 @@ def test_pressure_closure_gives_a_buoyancy_that_does_not_depend_on_the_depth():
     rho_g_v = 4.0 / 3.0 * math.pi
     kw = dict(n_radius=3, box_x=4.0, box_y=4.0, heading=0.0)
     plain = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, **kw))[0] for bz in (3.0, 5.0)}
-    closed = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, pressure_closure=True, **kw))[0]
+    closed = {bz: _initial_hydro_force_z(roller_cases.single_roller(box_z=bz, wall=WallModel(pressure_closure=True), **kw))[0]
               for bz in (3.0, 5.0)}
     assert plain[5.0] < 0.7 * rho_g_v and plain[3.0] - plain[5.0] > 0.1 * rho_g_v
     assert abs(closed[3.0] - closed[5.0]) < 0.01 * rho_g_v
     assert 0.8 < closed[5.0] / rho_g_v < 1.0
     with pytest.raises(ConfigError, match="pressure_closure") as e:
-        roller_cases.single_roller(pressure_closure="yes", **kw)
+        WallModel(pressure_closure="yes")
     assert "\n" not in str(e.value)
 
 
 def test_background_pressure_option_sets_the_tait_offset_and_the_closure_ignores_it():
-    """scene.background_pressure is in units of rho0 c0^2. With the pressure closure on, a uniform
+    """scene.wall.background_pressure is in units of rho0 c0^2. With the pressure closure on, a uniform
     offset of the fluid pressure must not change the SPH force on the roller at the hydrostatic
     start; without the closure the same offset pushes it into the wall (the gap artefact)."""
     kw = dict(n_radius=2, box_x=4.0, box_y=4.0, box_z=3.0, heading=0.0)
     frac = 0.0065
-    scenes = {(c, f): roller_cases.single_roller(background_pressure=f, pressure_closure=c, **kw)
+    scenes = {(c, f): roller_cases.single_roller(wall=WallModel(background_pressure=f, pressure_closure=c), **kw)
               for c in (False, True) for f in (0.0, frac)}
     sc = scenes[True, frac]
     rho_c2 = float(sc.params.rho0) * float(sc.params.c0) ** 2
@@ -627,5 +633,31 @@ def test_background_pressure_option_sets_the_tait_offset_and_the_closure_ignores
     assert fz[False, frac] - fz[False, 0.0] < -0.5 * rho_g_v  # frac rho0 c0^2 ~ 17 rho g a here; measured -18.9
     for bad in (-0.01, float("nan"), "high"):
         with pytest.raises(ConfigError, match="background_pressure") as e:
-            roller_cases.single_roller(background_pressure=bad, **kw)
+            WallModel(background_pressure=bad)
         assert "\n" not in str(e.value)
+
+
+def test_full_roller_preset_builds_the_wall_model_into_the_scene():
+    """single_roller(**FULL_ROLLER.kwargs()) passes the preset's WallModel as ``wall``: the contact
+    friction (zeta 0.94, load cap 1, load factor 1 at the rest height), the pressure closure, the
+    volume hold and the background pressure reach Wall, Static and Params; the default WallModel is
+    the builder's default scene (the same arrays), and roller_ensemble keeps its lid contact."""
+    from jaxsph.scenes import presets
+
+    kw = presets.FULL_ROLLER.kwargs()
+    assert kw["wall"] is presets.FULL_ROLLER.wall and "wall_friction" not in kw
+    sc = roller_cases.single_roller(n_radius=2, **kw)
+    w = sc.ext.wall
+    assert float(w.friction) == pytest.approx(0.94, rel=1e-6) and float(w.friction_load_max) == 1.0
+    assert float(w.friction_height) == pytest.approx(contact.rest_height(1.0, 10.0, 1.0), rel=1e-6)
+    assert w.z_top is None and float(w.h_res) == pytest.approx(contact.FILM_H_RES, rel=1e-6)
+    assert sc.static.pressure_closure is True and sc.static.conserve_volume is True
+    assert float(sc.params.p_background) == pytest.approx(0.0065 * float(sc.params.rho0 * sc.params.c0**2), rel=1e-6)
+    plain, default = roller_cases.single_roller(n_radius=2), roller_cases.single_roller(n_radius=2, wall=WallModel())
+    for x, y in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(default)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert plain.static == default.static and plain.ext.wall.friction is None
+    assert presets.FULL_ROLLER.with_wall(wall_friction=1.24).wall == dataclasses.replace(presets.FULL_ROLLER.wall,
+                                                                                         wall_friction=1.24)
+    ens = roller_cases.roller_ensemble(n_colloids=4, n_lateral=16, n_height=5)
+    assert ens.ext.wall.z_top is not None

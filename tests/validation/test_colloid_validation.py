@@ -273,3 +273,20 @@ def test_validate_bad_case_options_are_one_line_errors(capsys, case, key, value,
     assert main(["validate", case, "--set", f"{key}={value}"]) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and "\n" not in err
+
+
+def test_validate_sets_a_wall_model_field_with_a_dotted_key(capsys):
+    """--set wall.FIELD=VALUE changes one field of the roller scenes' WallModel; an unknown field
+    is a one-line error naming the allowed ones (nothing is run)."""
+    from jaxsph.scenes import roller_cases
+    from jaxsph.scenes.wall_model import WallModel
+    from jaxsph.validation import _overrides
+    from jaxsph.validation.common import _split
+
+    o = _overrides("single_roller", ["wall.wall_friction=1", "wall.pressure_closure=true", "pair=true"])
+    kw, _ = _split(roller_cases.single_roller, o, {})
+    assert kw == {"pair": True, "wall": WallModel(wall_friction=1.0, pressure_closure=True)}
+    assert isinstance(kw["wall"].wall_friction, float)
+    assert main(["validate", "wall_rolling", "--set", "wall.zeta=1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "wall.zeta" in err and "wall.wall_friction" in err and "\n" not in err

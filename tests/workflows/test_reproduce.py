@@ -62,12 +62,13 @@ def test_roller_resolution_picks_the_friction_fitted_there():
     """--roller-resolution 4 runs the full-model roller at 4 spacings per radius with zeta = 1.24
     (set there); the scale's own resolution keeps 0.94; everything else is FULL_ROLLER_SETTING."""
     assert RP.FULL_ROLLER_SETTING == presets.FULL_ROLLER == presets.FullRollerSetting()
-    base = RP.FULL_ROLLER_SETTING.kwargs()
+    base = RP.FULL_ROLLER_SETTING
     for n, zeta in ((3, 0.94), (4, 1.24)):
         runs = RP.Runs(dataclasses.replace(RP.SCALES["paper"], roller_n_radius=n))
-        got = dict(runs.full_roller_setting())
-        assert got == {**base, "wall_friction": zeta}
-    assert dict(RP.Runs(RP.SCALES["small"]).full_roller_setting()) == base
+        got = runs.full_roller_setting()
+        assert got == base.with_wall(wall_friction=zeta)
+        assert dataclasses.replace(got.wall, wall_friction=base.wall.wall_friction) == base.wall
+    assert RP.Runs(RP.SCALES["small"]).full_roller_setting() == base
 
 
 def test_full_roller_setting_caps_the_friction_and_rolls_the_pair_along_lanes_apart():

@@ -7,6 +7,7 @@ the paper's value, ours, the model that produced ours and the criterion verdict.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax.numpy as jnp
@@ -241,7 +242,7 @@ def fig8(runs: Runs, out_dir) -> FigureResult:
         numbers=dict(V_peak=vp, R_peak=rp, phi_R=mean_phi, R=R.tolist(), V=np.nan_to_num(V).tolist(),
                      fluid_V_peak=fl["v_peak"], fluid_R_peak=fl["r_peak"], fluid_V=fl["vt_profile"].tolist(),
                      slip_curve=[{k: v for k, v in c.items() if k != "run"} for c in curve],
-                     setting=dict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth.res["speed_over_w_a"],
+                     setting=dataclasses.asdict(runs.full_roller_setting()), smooth_speed_over_w_a=smooth.res["speed_over_w_a"],
                      smooth_slip_factor=smooth.res["slip_factor"]))
 
 

@@ -77,7 +77,7 @@ class RollerRun(_Record):
     step; R0, z_wall, period, drive (``roller_cases.drive_parameters``); res: the analysis of
     ``validation.rollers.analyse_roller`` (slip, turns per period, heights, ...); fluid_r,
     fluid_v (M, 3): the fluid particles at the end, R_end_in_box the roller's centre there;
-    the scene setting (wall_friction ... box) as run; dx = 1 / n_radius; wall [s].
+    the scene setting (the WallModel's wall_friction ... background_pressure, pair, box) as run; dx = 1 / n_radius; wall [s].
     """
 
     t: np.ndarray
@@ -154,7 +154,7 @@ class Runs:
     def full_roller_setting(self):
         """``FULL_ROLLER_SETTING`` (a ``scenes.presets.FullRollerSetting``) with the contact friction
         set for this scale's roller resolution (``ROLLER_FRICTION``)."""
-        return dataclasses.replace(FULL_ROLLER_SETTING, wall_friction=ROLLER_FRICTION[self.scale.roller_n_radius])
+        return FULL_ROLLER_SETTING.with_wall(wall_friction=ROLLER_FRICTION[self.scale.roller_n_radius])
 
     def say(self, msg):
         if self.progress:
@@ -189,13 +189,14 @@ class Runs:
                 t, R_all[:, 0], R_all[:, 1], period=period, radius=1.0, box=scene.static.box)
         parts = cs.sim.particles
         fluid = np.asarray(parts.kind) == S.FLUID
+        wm = a["wall"]  # the scene's scenes.wall_model.WallModel
         return RollerRun(t=t, R=R, omega=om, R0=R0, z_wall=z_wall, period=period, drive=dict(drv),
                          res=res, dt=dt, n_steps=n_steps, wall=wall, n_particles=int(scene.static.n),
                          dx=1.0 / a["n_radius"], n_radius=a["n_radius"], heading=a["heading"],
                          fluid_r=np.asarray(parts.r)[fluid], fluid_v=np.asarray(parts.v)[fluid],
-                         R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=a["wall_friction"],
-                         friction_load_max=a["friction_load_max"], pressure_closure=bool(a["pressure_closure"]),
-                         conserve_volume=bool(a["conserve_volume"]), background_pressure=float(a["background_pressure"]),
+                         R_end_in_box=np.asarray(cs.colloids.R[0], np.float64), wall_friction=wm.wall_friction,
+                         friction_load_max=wm.friction_load_max, pressure_closure=bool(wm.pressure_closure),
+                         conserve_volume=bool(wm.conserve_volume), background_pressure=float(wm.background_pressure),
                          pair=bool(a["pair"]), box=(a["box_x"], a["box_y"] * (2 if a["pair"] else 1), a["box_z"]))
 
     def _roller_model(self, f, h0):

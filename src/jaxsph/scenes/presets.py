@@ -2,7 +2,9 @@
 
 Each preset is a frozen dataclass whose fields are keyword arguments of a scene builder.
 ``preset.kwargs()`` (or ``dict(preset)``: a preset iterates as (keyword, value) pairs) gives
-them as a dict; ``dataclasses.replace(preset, omega_tau=6.0)`` changes one. Example::
+them as a dict; ``dataclasses.replace(preset, omega_tau=6.0)`` changes one; a field that is a
+``WallModel`` is passed as it is (``wall=``), changed with ``preset.with_wall(wall_friction=1.24)``.
+Example::
 
     from jaxsph.scenes import presets, roller_cases
     scene = roller_cases.single_roller(n_radius=3, **presets.FULL_ROLLER.kwargs())
@@ -13,6 +15,8 @@ These are calibrations, not predictions: each docstring says what a value was se
 from __future__ import annotations
 
 import dataclasses
+
+from jaxsph.scenes.wall_model import WallModel
 
 
 class _Preset:
@@ -32,6 +36,8 @@ class FullRollerSetting(_Preset):
 
     The setting of ``jaxsph reproduce fig4, fig8, fig9`` (nondimensional units a = rho0 = nu = 1).
 
+    ``wall`` (a ``scenes.wall_model.WallModel``):
+
     * ``wall_friction`` zeta = 0.94: contact friction with the substrate (``colloids.contact``,
       3.), set for a slip V/(omega a) of 0.275 at 3 SPH spacings per radius by solving
       (f_tr + zeta) / (f_tt + zeta) = 0.275 with the SPH model's own wall resistances,
@@ -45,6 +51,9 @@ class FullRollerSetting(_Preset):
       volume is held fixed (``sph.fluid.conserve_volume``) and the background pressure is
       stated instead of drifting with the continuity equation's volume error; 0.65 % lies in
       the 0.4-0.8 % that drift went through (``experiments/rollers/roller_vertical_force.py``).
+
+    The drive and geometry:
+
     * ``pair`` = True: two rollers turned 180 deg about z, so the periodic cell carries no net
       belt flow; ``heading`` = 0 deg: they roll along x on lanes 5 a apart.
     * ``box_z`` = 5.0: the lid 5 a above the wall.
@@ -54,16 +63,17 @@ class FullRollerSetting(_Preset):
     Background and numbers: docs/notes/2026-12-24-full-model-roller-setting.md.
     """
 
-    wall_friction: float = 0.94
-    friction_load_max: float = 1.0
+    wall: WallModel = WallModel(wall_friction=0.94, friction_load_max=1.0, pressure_closure=True,
+                                conserve_volume=True, background_pressure=0.0065)
     pair: bool = True
     box_z: float = 5.0
     heading: float = 0.0
     omega_tau: float = 4.0
     lam: float = 2.0
-    pressure_closure: bool = True
-    conserve_volume: bool = True
-    background_pressure: float = 0.0065
+
+    def with_wall(self, **changes) -> "FullRollerSetting":
+        """The setting with some ``wall`` fields changed (``dataclasses.replace`` of the WallModel)."""
+        return dataclasses.replace(self, wall=dataclasses.replace(self.wall, **changes))
 
 
 @dataclasses.dataclass(frozen=True)

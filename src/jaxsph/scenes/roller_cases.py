@@ -8,7 +8,8 @@ fluid density starts hydrostatic through the Tait equation). The colloids touch 
 through the ``contact`` normal force f_c (a/s)^25, f_c = contact_ratio x the buoyant
 weight W, so they rest at s_eq = a contact_ratio^(1/25) (1.096 a for the default 10), plus
 the hydrodynamics of the unresolved gap (``contact``): by default the leading-log lubrication
-film up to h_res = a; lubrication='stokes' is the exact-resistance-difference alternative.
+film up to h_res = a; ``WallModel(lubrication='stokes')`` is the exact-resistance-difference
+alternative (the wall, contact and closure settings: ``scenes.wall_model.WallModel``).
 
 Nondimensional units: radius a = 1, fluid density rho0 = 1, kinematic viscosity nu = 1
 (mu = 1), B0 = 1 (the moment m then carries the torque scale; mu0 enters only the
@@ -41,7 +42,8 @@ from jaxsph.colloids import contact, rigid
 from jaxsph.errors import ConfigError
 from jaxsph.units import MU0
 from jaxsph.sph.kernels import get_kernel
-from jaxsph.scenes.fluid_cases import H_OVER_DX, _choice, _common, _flag, _int_at_least, _nonneg, _positive, lattice
+from jaxsph.scenes.fluid_cases import H_OVER_DX, _choice, _common, _int_at_least, _nonneg, _positive, lattice
+from jaxsph.scenes.wall_model import WallModel
 from jaxsph.sph.state import COLLOID, FLUID, WALL, Scene, Static, make_params, make_particles, make_state
 
 
@@ -80,13 +82,11 @@ def _slab(nx, ny, nz, dx, kernel, h_factor):
 
 
 def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres, radius, moments, rho0, nu, c0,
-                  g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, lubrication="film",
-                  h_res=0.0, with_colloids=True, wall_friction=0.0, lid_contact=False, periodic_pairs=False,
-                  friction_load_max=None, pressure_closure=False, conserve_volume=False, background_pressure=0.0):
+                  g, density_ratio, contact_ratio, b0, freq, kappa, kernel, dtype, wall: WallModel,
+                  with_colloids=True, periodic_pairs=False):
     dim = 3
     periodic = (True, True, False)
-    _flag("pressure_closure", pressure_closure), _flag("conserve_volume", conserve_volume)
-    _nonneg("background_pressure", background_pressure)
+    _check_wall(wall)
     if with_colloids:
         keep, centres, radii, members = rigid.carve(fluid_all, centres, radius, box, dx, dim, periodic)
         fluid = fluid_all[keep]
@@ -97,7 +97,7 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     depth = pad + H - fluid[:, 2]
     rho_f = rho0 * (1 + rho0 * g * depth / bcoef) ** (1 / 7.0)
     params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, -g], dtype=dtype,
-                         p_background=background_pressure * rho0 * c0**2)
+                         p_background=wall.background_pressure * rho0 * c0**2)
     if with_colloids:
         bodies = rigid.make_bodies(centres, radii, members, density=density_ratio * rho0, moments=moments,
                                    dim=dim, dx=dx, dtype=dtype)
@@ -113,37 +113,38 @@ def _roller_scene(name, *, fluid_all, walls, box, pad, h, cutoff, dx, H, centres
     P = make_particles(r, np.zeros_like(r), rho, rho * dx**3, kind, dtype=dtype)
     static = Static(dim=dim, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
                     periodic=periodic, kernel=kernel, dx=dx, cutoff=cutoff, name=name,
-                    pressure_closure=pressure_closure, conserve_volume=conserve_volume)
+                    pressure_closure=wall.pressure_closure, conserve_volume=wall.conserve_volume)
     if not with_colloids:
         return Scene(make_state(P), params, static)
     weight = (density_ratio - 1.0) * rho0 * 4.0 / 3.0 * math.pi * radius**3 * g
-    model, h_res_m = _wall_model(lubrication, h_res, dx, radius)
+    model, h_res_m = _wall_model(wall, dx, radius)
     s_eq = contact.rest_height(radius, contact_ratio, 1.0)
     # the contact friction's load factor is 1 at the rest height (contact docstring, 3.)
-    wall = contact.make_wall(pad, contact_ratio * weight, h_res=h_res_m, lubrication=model, radius=radius,
-                             dtype=dtype, friction=wall_friction, friction_height=s_eq,
-                             z_top=pad + H if lid_contact else None, friction_load_max=friction_load_max)
+    cwall = contact.make_wall(pad, contact_ratio * weight, h_res=h_res_m, lubrication=model, radius=radius,
+                              dtype=dtype, friction=wall.wall_friction, friction_height=s_eq,
+                              z_top=pad + H if wall.lid_contact else None, friction_load_max=wall.friction_load_max)
     # rigid's confinement -2 kappa (R - centre) acts on all three components: centred at the rest
     # height it adds a weak vertical spring 2 kappa (vs the contact stiffness 25 f_c / a)
     ext = rigid.make_external(dim, b0=b0, freq=freq, axis="z", steric=True, kappa=kappa,
-                              centre=[box[0] / 2, box[1] / 2, pad + s_eq], dtype=dtype)._replace(wall=wall)
+                              centre=[box[0] / 2, box[1] / 2, pad + s_eq], dtype=dtype)._replace(wall=cwall)
     if periodic_pairs:  # dipole and steric pairs across the periodic sides (minimum image)
         ext = ext._replace(period=jnp.asarray([box[0], box[1], 0.0], dtype))
     return rigid.ColloidScene(rigid.CoupledState(make_state(P), col), params, static, bodies, ext)
 
 
-def _wall_model(lubrication, h_res, dx, a):
-    """(model name, h_res [m]) of a roller scene: lubrication False/'off', True/'film' or 'stokes'
-    (``contact.LUBRICATION_MODELS``); h_res in units of a, 0 = the model's default (film: dx;
-    stokes: ``contact.STOKES_H_RES`` a; film: ``contact.FILM_H_RES`` a)."""
-    model = {False: "off", True: "film"}[lubrication] if isinstance(lubrication, bool) else lubrication
-    _choice("lubrication", model, list(contact.LUBRICATION_MODELS))
-    _nonneg("h_res", h_res)
+def _check_wall(wall):
+    if not isinstance(wall, WallModel):
+        raise ConfigError(f"scene.wall = {wall!r}: must be a scenes.wall_model.WallModel "
+                          "(a [scene.wall] table in a run config)")
+
+
+def _wall_model(wall, dx, a):
+    """(model name, h_res [m]) of a roller scene's WallModel (checked there): lubrication
+    False/'off', True/'film' or 'stokes' (``contact.LUBRICATION_MODELS``); h_res in units of a,
+    0 = the model's default (stokes: ``contact.STOKES_H_RES`` a; film: ``contact.FILM_H_RES`` a)."""
+    model, h_res = wall.model, wall.h_res
     if h_res == 0:
         return model, (contact.STOKES_H_RES if model == "stokes" else contact.FILM_H_RES) * a
-    if model == "stokes" and h_res > contact.STOKES_GAP_MAX:
-        raise ConfigError(f"scene.h_res = {h_res!r}: the stokes model is tabulated up to "
-                          f"h_res = {contact.STOKES_GAP_MAX} a")
     return model, h_res * a
 
 
@@ -155,25 +156,18 @@ def _checks(**kw):
 def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, box_z: float = 3.0,
                   density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 3.0, b0: float = 1.0,
                   tilt: float = 45.0, heading: float = 30.0, g: float = 1.0, contact_ratio: float = 10.0,
-                  c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, lubrication: str = "film",
-                  h_res: float = 0.0, wall_friction: float = 0.0, pair: bool = False, kernel: str = "quintic",
-                  h_factor: float = 0.0, dtype: str = "float32", friction_load_max=None,
-                  pressure_closure: bool = False, conserve_volume: bool = False,
-                  background_pressure: float = 0.0) -> rigid.ColloidScene:
+                  c0: float = 0.0, c_ratio: float = 10.0, nu: float = 1.0, pair: bool = False,
+                  kernel: str = "quintic", h_factor: float = 0.0, dtype: str = "float32",
+                  wall: WallModel = WallModel()) -> rigid.ColloidScene:
     """One magnetic sphere (radius 1 = n_radius dx) resting on the bottom wall of a periodic
     box of box_x x box_y x box_z radii, vertical AC field b0 sin(2 pi f t) z with f and the
     moment set from (lam, omega_tau) as in the module docstring; the moment starts ``tilt``
     degrees from z towards the horizontal direction ``heading`` (degrees from x).
 
-    lubrication, h_res: the unresolved-gap model of ``contact`` ('film' by default, up to
-    h_res = a; 'stokes'; 'off' or False); h_res in units of a (0: the model's default).
-    wall_friction: zeta of the optional contact friction (``contact``, 3.; 0 = off), load
-    factor 1 at the rest height (``contact.friction_for_slip`` gives a first guess for a wanted
-    slip); friction_load_max: the cap of its load factor (None = no cap).
-    pressure_closure: drop the roller's response to the uniform part of the fluid pressure
-    (``rigid``, "Pressure closure"). conserve_volume: hold the fluid's SPH volume sum m / rho
-    fixed each step (``fluid.conserve_volume``; the box is closed by wall and lid).
-    background_pressure: constant added to the Tait pressure, in units of rho0 c0^2 (>= 0).
+    wall: the gap model, contact friction, lid contact, pressure closure, volume hold and
+    background pressure (``scenes.wall_model.WallModel``; the default is the smooth sphere; the
+    friction's load factor is 1 at the rest height). ``presets.FULL_ROLLER`` is the stated
+    full-model setting.
     pair: double the cell along y and add a second roller at (x, y + box_y) with its moment
     turned by 180 deg about z; it rolls the opposite way, so the cell carries no net momentum
     (no belt flow through the periodic images). Roller 0 is the first of the pair; their mutual
@@ -203,19 +197,15 @@ def single_roller(*, n_radius: int = 3, box_x: float = 6.0, box_y: float = 5.0, 
     return _roller_scene("single_roller", fluid_all=fluid_all, walls=walls, box=box, pad=pad, h=h, cutoff=cutoff,
                          dx=dx, H=nz * dx, centres=centres, radius=a, moments=mvec, rho0=rho0, nu=nu, c0=c0, g=g,
                          density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0, freq=drv["freq"],
-                         kappa=0.0, kernel=kernel, dtype=dt_, lubrication=lubrication, h_res=h_res,
-                         wall_friction=wall_friction, friction_load_max=friction_load_max,
-                         pressure_closure=pressure_closure, conserve_volume=conserve_volume,
-                         background_pressure=background_pressure)
+                         kappa=0.0, kernel=kernel, dtype=dt_, wall=wall)
 
 
 def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int = 7, radius_dx: float = 1.5,
                     density_ratio: float = 8.9, lam: float = 2.0, omega_tau: float = 2.0,
                     g: float = 1.0, contact_ratio: float = 10.0, kappa: float = 1.0, dipole_ratio: float = 0.23,
                     c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", seed: int = 0,
-                    with_colloids: bool = True, wall_friction: float = 0.0, lid_contact: bool = True,
-                    dtype: str = "float32", friction_load_max=None, pressure_closure: bool = False,
-                    conserve_volume: bool = False, background_pressure: float = 0.0):
+                    with_colloids: bool = True, dtype: str = "float32",
+                    wall: WallModel = WallModel(lid_contact=True)):
     """The paper's 3D roller scene size: n_colloids rollers on the bottom of a periodic
     n_lateral^2 x n_height slab (plus 3 + 3 wall layers), harmonic in-plane confinement
     kappa |R - centre|^2 about the box centre. Defaults: 56 x 56 x 7 fluid sites + walls =
@@ -225,12 +215,11 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
     m and B0 are split so that the single-roller drive m B0 = Lambda I w^2 holds and the ratio
     of dipole to field energy is the paper's, dipole_ratio = mu0 m / (4 pi d^3 B0) (2e-5 emu,
     d = 120 um, 50 Oe: 0.23). with_colloids=False gives the fluid-only scene of the same
-    lattice (a ``state.Scene``). wall_friction, friction_load_max, pressure_closure,
-    conserve_volume, background_pressure: as ``single_roller``. lid_contact: the lid (the top
-    of the slab, 4.67 a above the wall by default) pushes colloids back with the wall's contact
-    law (``contact.Wall.z_top``), so that rollers stacked by the head-to-tail attraction cannot
-    pass through the top wall. The colloid pair forces use the minimum image across the
-    periodic sides (``rigid.External.period``)."""
+    lattice (a ``state.Scene``). wall: as ``single_roller``, but with ``lid_contact`` on by
+    default: the lid (the top of the slab, 4.67 a above the wall by default) pushes colloids back
+    with the wall's contact law (``contact.Wall.z_top``), so that rollers stacked by the
+    head-to-tail attraction cannot pass through the top wall. The colloid pair forces use the
+    minimum image across the periodic sides (``rigid.External.period``)."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(radius_dx=radius_dx, density_ratio=density_ratio, lam=lam, omega_tau=omega_tau, g=g,
             contact_ratio=contact_ratio, c_ratio=c_ratio, nu=nu, dipole_ratio=dipole_ratio)
@@ -265,16 +254,14 @@ def roller_ensemble(*, n_colloids: int = 220, n_lateral: int = 56, n_height: int
                          cutoff=cutoff, dx=dx, H=n_height * dx, centres=centres, radius=a, moments=mom, rho0=rho0,
                          nu=nu, c0=c0, g=g, density_ratio=density_ratio, contact_ratio=contact_ratio, b0=b0,
                          freq=drv["freq"], kappa=kappa, kernel=kernel, dtype=dt_, with_colloids=with_colloids,
-                         wall_friction=wall_friction, lid_contact=lid_contact, periodic_pairs=True,
-                         friction_load_max=friction_load_max, pressure_closure=pressure_closure,
-                         conserve_volume=conserve_volume, background_pressure=background_pressure)
+                         wall=wall, periodic_pairs=True)
 
 
 def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", omega: float = 0.5,
-                 box_x: float = 12.0, box_y: float = 6.0, box_z: float = 4.0, lubrication: str = "film",
-                 h_res: float = 0.0, shift: float = 0.0, pair: bool = True, wall_friction: float = 0.0,
-                 c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic", h_factor: float = 0.0,
-                 dtype: str = "float32") -> rigid.ColloidScene:
+                 box_x: float = 12.0, box_y: float = 6.0, box_z: float = 4.0, shift: float = 0.0,
+                 pair: bool = True, c_ratio: float = 10.0, nu: float = 1.0, kernel: str = "quintic",
+                 h_factor: float = 0.0, dtype: str = "float32",
+                 wall: WallModel = WallModel()) -> rigid.ColloidScene:
     """A neutrally buoyant sphere (radius 1 = n_radius dx, no gravity, no field) held at the
     fixed gap ``gap`` (delta / a: centre at a (1 + gap) above the bottom wall plane) of a
     periodic box of box_x x box_y radii with a no-slip lid at box_z radii.
@@ -282,13 +269,13 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
     drive: 'spin' -- spun at Omega = omega y, free to translate along x and y (height held):
     the force-free rolling speed U / (Omega a) is the measurement; 'spin_held' -- spun with the
     translation held (coupling force and torque); 'translate' -- translating at U = omega a x
-    without spin (drag and coupling torque). omega [1/s]: Re = omega a^2 / nu. lubrication,
-    h_res: the gap model of ``contact`` as in ``single_roller`` (0: ``contact.FILM_H_RES`` /
-    ``contact.STOKES_H_RES``). shift: offset of the centre along x and y in dx (lattice phase:
+    without spin (drag and coupling torque). omega [1/s]: Re = omega a^2 / nu. wall: the
+    ``scenes.wall_model.WallModel`` as in ``single_roller`` (its wall_friction has load factor 1
+    at the held height; the contact push is off, so lid_contact does nothing here). shift:
+    offset of the centre along x and y in dx (lattice phase:
     0 puts it on a cell corner, 0.5 on a lattice point). pair: two spheres at x = box_x/4 and
     3 box_x/4 driven in opposite senses, so the periodic row drives no net belt flow between
-    the walls. wall_friction: zeta of the contact friction, load factor 1 at the held height.
-    c0 = c_ratio omega a."""
+    the walls. c0 = c_ratio omega a."""
     _, dt_ = _common(kernel, dtype, 3)
     _checks(gap=gap, omega=omega, box_x=box_x, box_y=box_y, box_z=box_z, c_ratio=c_ratio, nu=nu)
     _nonneg("h_factor", h_factor)
@@ -305,7 +292,8 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
                           f"box_z >= 2 (1 + gap) + 0.5 = {2.0 * (1.0 + gap) + 0.5:g} radii (lid clear of the sphere)")
     rho0, a = 1.0, 1.0
     dx = a / n_radius
-    model, h_res_m = _wall_model(lubrication, h_res, dx, a)
+    _check_wall(wall)
+    model, h_res_m = _wall_model(wall, dx, a)
     nx, ny, nz = (int(round(b * n_radius)) for b in (box_x, box_y, box_z))
     fluid_all, walls, box, pad, h, cutoff = _slab(nx, ny, nz, dx, kernel, h_factor)
     xs = [box[0] / 4, 3 * box[0] / 4] if pair else [box[0] / 2]
@@ -327,10 +315,14 @@ def wall_rolling(*, n_radius: int = 3, gap: float = 0.1, drive: str = "spin", om
     kind = np.concatenate([np.full(n_f, FLUID), np.full(n_w, WALL), np.full(n_c, COLLOID)])
     P = make_particles(r, v, np.full(len(r), rho0), np.full(len(r), rho0 * dx**3), kind, dtype=dt_)
     c0 = c_ratio * omega * a
-    params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, 0.0], dtype=dt_)
+    params = make_params(rho0=rho0, c0=c0, nu=nu, h=h, body_force=[0.0, 0.0, 0.0], dtype=dt_,
+                         p_background=wall.background_pressure * rho0 * c0**2)
     static = Static(dim=3, n_fluid=n_f, n_wall=n_w, n_colloid=n_c, box=tuple(float(b) for b in box),
-                    periodic=(True, True, False), kernel=kernel, dx=dx, cutoff=cutoff, name="wall_rolling")
-    wall = contact.make_wall(pad, 0.0, h_res=h_res_m, lubrication=model, radius=a, dtype=dt_,
-                             friction=wall_friction, friction_height=a * (1.0 + gap))
-    ext = rigid.make_external(3, b0=0.0, freq=0.0, axis="z", steric=False, dtype=dt_)._replace(wall=wall)
+                    periodic=(True, True, False), kernel=kernel, dx=dx, cutoff=cutoff, name="wall_rolling",
+                    pressure_closure=wall.pressure_closure, conserve_volume=wall.conserve_volume)
+    cwall = contact.make_wall(pad, 0.0, h_res=h_res_m, lubrication=model, radius=a, dtype=dt_,
+                              friction=wall.wall_friction, friction_height=a * (1.0 + gap),
+                              z_top=pad + nz * dx if wall.lid_contact else None,
+                              friction_load_max=wall.friction_load_max)
+    ext = rigid.make_external(3, b0=0.0, freq=0.0, axis="z", steric=False, dtype=dt_)._replace(wall=cwall)
     return rigid.ColloidScene(rigid.CoupledState(make_state(P), col), params, static, bodies, ext)

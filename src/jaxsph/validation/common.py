@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import dataclasses
 import inspect
 import math
 import sys
+import typing
 
 from jaxsph.errors import ConfigError
 from jaxsph.sph.integrate import Simulator
@@ -16,17 +18,32 @@ from jaxsph.sph.timestep import choose_dt, time_step_limits
 
 # ----------------------------------------------------------------------------- helpers
 def _split(builder, overrides, own):
-    """Separate the scene builder's keyword arguments from the case's own options."""
+    """Separate the scene builder's keyword arguments from the case's own options. A dotted
+    key ``wall.wall_friction`` sets one field of a dataclass-valued argument (``wall``)."""
     sig = inspect.signature(builder).parameters
-    scene_kw, case_kw = {}, dict(own)
+    scene_kw, case_kw, fields = {}, dict(own), {}
     for k, v in overrides.items():
-        if k in sig:
+        head, _, sub = k.partition(".")
+        if sub and head in sig and dataclasses.is_dataclass(sig[head].default):
+            fields.setdefault(head, {})[sub] = v
+        elif k in sig:
             scene_kw[k] = v
         elif k in own:
             case_kw[k] = v
         else:
             allowed = sorted(set(sig) | set(own))
             raise ConfigError(f"unknown option {k!r} for this case; allowed: {', '.join(allowed)}")
+    for head, changes in fields.items():
+        base = scene_kw.get(head, sig[head].default)
+        hints = typing.get_type_hints(type(base))
+        names = [f.name for f in dataclasses.fields(base)]
+        for sub, v in changes.items():
+            if sub not in names:
+                raise ConfigError(f"unknown option '{head}.{sub}' for this case; allowed: "
+                                  + ", ".join(f"{head}.{n}" for n in names))
+            if float in typing.get_args(hints[sub]) + (hints[sub],) and isinstance(v, int) and not isinstance(v, bool):
+                changes[sub] = float(v)
+        scene_kw[head] = dataclasses.replace(base, **changes)
     return scene_kw, case_kw
 
 

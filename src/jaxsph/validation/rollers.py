@@ -49,6 +49,7 @@ from jaxsph.sph.timestep import choose_dt, colloid_time_step_limits
 from jaxsph.validation.colloids import advance_recorded
 from jaxsph.validation.common import build as _build
 from jaxsph.validation.common import result as _result
+from jaxsph.validation.common import _split
 
 
 def roller_dt(sc, drive, user_dt=None):
@@ -175,7 +176,7 @@ def single_roller(**overrides):
     fluid = np.asarray(cs.sim.particles.kind) == S.FLUID
     u_f = np.asarray(cs.sim.particles.v, np.float64)[fluid].mean(0)
     out = _result("single_roller", "max lateral deviation from the start-end chord / chord length",
-                  res["lateral_deviation"], 0.05, rolls=bool(rolls), **res, **extra, wall_friction=a["wall_friction"],
+                  res["lateral_deviation"], 0.05, rolls=bool(rolls), **res, **extra, wall_friction=a["wall"].wall_friction,
                   pair=bool(a["pair"]), fluid_mean_speed_over_w_a=float(np.hypot(u_f[0], u_f[1]) * period / (2 * math.pi)),
                   lam=a["lam"], omega_tau=a["omega_tau"],
                   freq=drv["freq"], moment=drv["moment"], tau=drv["tau"], n_radius=a["n_radius"],
@@ -244,20 +245,20 @@ def wall_rolling(**overrides):
                           "and an integer phases >= 1 (lattice offsets averaged)")
     om, gap, drive = a["omega"], a["gap"], a["drive"]
     mu = 1.0 * a["nu"]
-    scene_kw = {k: v for k, v in overrides.items() if k not in own}
+    scene_kw = _split(roller_cases.wall_rolling, overrides, own)[0]  # dotted wall.* keys as a WallModel
     t0 = time.perf_counter()
     runs = []
     for k in range(phases):
         shift = (a["shift"] + k / phases) % 1.0
         sc = sc0 if k == 0 else roller_cases.wall_rolling(**{**scene_kw, "shift": shift})
         runs.append((shift,) + _wall_rolling_run(sc, om, mu, drive, t_end, avg))
-    ref = wall_rolling_reference(gap, drive, a["wall_friction"])
+    ref = wall_rolling_reference(gap, drive, a["wall"].wall_friction)
     names = WALL_ROLLING_NAMES[drive]
     m1 = float(np.mean([r[1] for r in runs]))
     m2 = float(np.mean([r[2] for r in runs]))
     return _result("wall_rolling", f"|{names[0]} / Stokes - 1| (mean over the last {avg:g} of each run and "
                    f"over {phases} lattice phases)", abs(m1 / ref[0] - 1.0), 0.10, drive=drive, gap=gap,
-                   lubrication=a["lubrication"], wall_friction=a["wall_friction"],
+                   lubrication=a["wall"].lubrication, wall_friction=a["wall"].wall_friction,
                    **{names[0]: m1, names[0] + "_stokes": ref[0], names[1]: m2, names[1] + "_stokes": ref[1],
                       "per_phase": [dict(shift=r[0], **{names[0]: r[1], names[1]: r[2]}, window_drift=r[3])
                                     for r in runs]},
