@@ -246,7 +246,9 @@ def _check_table(key: str, value, cls, default) -> dict:
             raise ConfigError(f"{key}.{sub}: unknown key; allowed: " + ", ".join(schema))
     out = {}
     for sub, (kind, d) in schema.items():
-        if sub in value:
+        if sub in value and value[sub] is None and d is None:  # "unset", as a stored JSON config says it
+            out[sub] = None
+        elif sub in value:
             out[sub] = _check_type(f"{key}.{sub}", value[sub], kind)
         elif d is inspect.Parameter.empty:
             raise ConfigError(f"{key}.{sub}: missing required key ({_describe(kind)})")

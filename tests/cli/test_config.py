@@ -190,6 +190,9 @@ def test_scene_wall_sub_table_round_trips_and_reaches_the_builder_as_a_wall_mode
     ens = parse_config('[scene]\nname = "roller_ensemble"\n[time]\nt_end = 1.0\n')
     assert ens.resolved["scene"]["wall"]["lid_contact"] is True and ens.scene_kwargs["wall"].lid_contact is True
     assert "friction_load_max" not in ens.to_toml() and parse_config(ens.to_toml()).resolved == ens.resolved
+    # the stored JSON writes the unset cap as null; validating it again (analysis of a run) keeps it unset
+    from jaxsph.config import validate
+    assert validate(json.loads(ens.to_json())).resolved == ens.resolved
 
 
 @pytest.mark.parametrize("wall,message", [

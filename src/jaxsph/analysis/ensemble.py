@@ -66,11 +66,11 @@ def read_tracks(path) -> dict:
 
 
 def _scene(config_json: str):
-    from jaxsph.scenes import COLLOID_SCENES
+    """The scene of a stored run config (validated again, so sub-tables become their dataclass)."""
+    from jaxsph import config
 
-    cfg = json.loads(config_json)
-    kw = {k: v for k, v in cfg["scene"].items() if k != "name"}
-    return COLLOID_SCENES[cfg["scene"]["name"]](**kw)
+    cfg = config.validate(json.loads(config_json), source="the run's stored config")
+    return config.run_scenes()[cfg.scene_name](**cfg.scene_kwargs)
 
 
 def _min_gap(R, box, radius):
