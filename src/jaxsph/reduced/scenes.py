@@ -67,6 +67,18 @@ def _random_unit(rng, n, dim):
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
+
+def _nickel_sphere(radius_um, moment_emu, viscosity, alpha_t, alpha_r):
+    """(a [m], m [A m^2], mass [kg], alpha_t, alpha_r) of a nickel sphere in lab units; drags not
+    given are the bulk Stokes values 6 pi mu a [N s/m] and 8 pi mu a^3 [N m s]."""
+    a = units.um_to_m(radius_um)
+    m = units.emu_to_Am2(moment_emu)
+    mass = float(mag.sphere_mass(a, RHO_NICKEL))
+    alpha_t = 6 * math.pi * viscosity * a if alpha_t is None else alpha_t
+    alpha_r = 8 * math.pi * viscosity * a**3 if alpha_r is None else alpha_r
+    return a, m, mass, alpha_t, alpha_r
+
+
 def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5, alpha_s=0.3,
                   viscosity=WATER_VISCOSITY, alpha_t=None, alpha_r=None, kappa=None,
                   noise=0.0, disc_radius=None, seed=0, steps_per_period=40, n_sub=None,
@@ -82,11 +94,7 @@ def rollers_scene(n=220, *, f=40.0, h0_oe=50.0, radius_um=60.0, moment_emu=2e-5,
     chooses a sufficient number from the field (``choose_n_sub``); an explicit value is kept.
     Returns (RollerState, ReducedParams, ReducedStatic).
     """
-    a = units.um_to_m(radius_um)
-    m = units.emu_to_Am2(moment_emu)
-    mass = float(mag.sphere_mass(a, RHO_NICKEL))
-    alpha_t = 6 * math.pi * viscosity * a if alpha_t is None else alpha_t
-    alpha_r = 8 * math.pi * viscosity * a**3 if alpha_r is None else alpha_r
+    a, m, mass, alpha_t, alpha_r = _nickel_sphere(radius_um, moment_emu, viscosity, alpha_t, alpha_r)
     if kappa is None:
         kappa = float(mag.kappa_from_lens(a, RHO_NICKEL, RHO_WATER, 52e-3))
     if disc_radius is None:
@@ -130,11 +138,7 @@ def spinners_scene(n=200, *, f=50.0, h0_oe=25.0, radius_um=45.0, moment_emu=2e-6
     """
     if initial_moments not in ("random", "aligned"):
         raise ConfigError(f"initial_moments: {initial_moments!r}; allowed: random, aligned")
-    a = units.um_to_m(radius_um)
-    m = units.emu_to_Am2(moment_emu)
-    mass = float(mag.sphere_mass(a, RHO_NICKEL))
-    alpha_t = 6 * math.pi * viscosity * a if alpha_t is None else alpha_t
-    alpha_r = 8 * math.pi * viscosity * a**3 if alpha_r is None else alpha_r
+    a, m, mass, alpha_t, alpha_r = _nickel_sphere(radius_um, moment_emu, viscosity, alpha_t, alpha_r)
     if disc_radius is None:
         disc_radius = a * math.sqrt(n / 0.2)
     params = make_params(alpha_s=0.0, alpha_t=alpha_t, alpha_r=alpha_r, f=f,
