@@ -59,6 +59,7 @@ import time
 import numpy as np
 
 from jaxsph import __version__
+from jaxsph import checkpoint as jck
 from jaxsph import io as jio
 from jaxsph.config import RunConfig, load_config, run_scenes
 from jaxsph.errors import ConfigError, InputError, UnstableRunError
@@ -319,7 +320,7 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
                                      n_snapshots=jio.n_snapshots_planned(n_steps, cfg.snapshot_every),
                                      jaxsph_version=__version__, setup=_setup_trees(sim))
     n_snap = writer.append(state, _pressure(state, params))
-    jio.write_checkpoint(paths.checkpoint, state=state, params=params, static=static, config=cfg,
+    jck.write_checkpoint(paths.checkpoint, state=state, params=params, static=static, config=cfg,
                          dt=dt_used, n_steps=n_steps, n_snapshots=n_snap, run_id=run_id,
                          extra=_sim_bookkeeping(sim))
     return _loop(cfg, paths, sim, writer, state, nbrs, n_steps=n_steps, dt=dt_used,
@@ -336,7 +337,7 @@ def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_d
             return 0
         raise InputError(f"cannot resume: no checkpoint {paths.checkpoint} (start the run again "
                          "with --overwrite)")
-    ckpt = jio.read_checkpoint(paths.checkpoint)
+    ckpt = jck.read_checkpoint(paths.checkpoint)
     _same_config(cfg, json.loads(ckpt.config_json), where=str(paths.checkpoint))
     if paths.partial.exists() and _partial_marked_complete(paths.partial, ckpt.run_id):
         # died between marking the output complete and renaming it
@@ -490,7 +491,7 @@ def _loop(cfg, paths, sim, writer, state, nbrs, *, n_steps, dt, ckpt_step, quiet
                 # Rebuild the neighbour list from the checkpointed state, exactly as a resumed
                 # run does: then a resumed run repeats this one bit for bit.
                 nbrs = sim.allocate(state)
-                jio.write_checkpoint(paths.checkpoint, state=state, params=params, static=static,
+                jck.write_checkpoint(paths.checkpoint, state=state, params=params, static=static,
                                      config=cfg, dt=dt, n_steps=n_steps, n_snapshots=n_snap,
                                      run_id=writer.run_id, extra=_sim_bookkeeping(sim))
                 ckpt_step = step

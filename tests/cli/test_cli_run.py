@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from jaxsph import cli
+from jaxsph import checkpoint as jck
 from jaxsph import io as jio
 from jaxsph.config import load_config
 from jaxsph.scenes import REGISTRY
@@ -87,7 +88,7 @@ def test_unstable_run_exits_3_and_keeps_last_checkpoint(tmp_path, capsys):
     with h5py.File(partial, "r") as f:
         assert not bool(f.attrs["complete"]) and f.attrs["status"].startswith("unstable")
         assert f["step"][-1] < bad_step
-    ck = jio.read_checkpoint(tmp_path / "o.ckpt.h5")
+    ck = jck.read_checkpoint(tmp_path / "o.ckpt.h5")
     assert ck.step == bad_step - 1
     rho = ck.state_leaves["particles.rho"]
     assert np.all(np.isfinite(ck.state_leaves["particles.r"])) and 0.5 < rho.min() <= rho.max() < 1.5
@@ -103,7 +104,7 @@ def test_overwrite_and_leftover_rules(tmp_path, capsys):
 
     c = load_config(cfg)
     sc = REGISTRY[c.scene_name](**c.scene_kwargs)
-    jio.write_checkpoint(tmp_path / "o.ckpt.h5", state=sc.state, params=sc.params, static=sc.static,
+    jck.write_checkpoint(tmp_path / "o.ckpt.h5", state=sc.state, params=sc.params, static=sc.static,
                          config=c, dt=1e-3, n_steps=20, n_snapshots=1, run_id=first_id)
     assert run_cli(["run", str(cfg), "--out", out, "--resume", "--quiet"]) == 0
     assert not (tmp_path / "o.ckpt.h5").exists() and jio.is_complete(out)
@@ -152,7 +153,7 @@ def test_sigterm_marks_interrupted_and_keeps_checkpoint(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         try:
-            if jio.read_checkpoint(tmp_path / "o.ckpt.h5").step > 0:
+            if jck.read_checkpoint(tmp_path / "o.ckpt.h5").step > 0:
                 break
         except Exception:
             pass
@@ -164,7 +165,7 @@ def test_sigterm_marks_interrupted_and_keeps_checkpoint(tmp_path):
     assert "interrupted" in err
     with h5py.File(tmp_path / "o.h5.partial", "r") as f:
         assert f.attrs["status"] == "interrupted" and not bool(f.attrs["complete"])
-    assert jio.read_checkpoint(tmp_path / "o.ckpt.h5").step > 0
+    assert jck.read_checkpoint(tmp_path / "o.ckpt.h5").step > 0
     assert not (tmp_path / "o.h5").exists()
 
 

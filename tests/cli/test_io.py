@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from jaxsph import cli
+from jaxsph import checkpoint as jck
 from jaxsph import io as jio
 from jaxsph.config import parse_config
 from jaxsph.errors import InputError
@@ -210,9 +211,9 @@ def test_checkpoint_round_trip_and_atomic_replace(tmp_path, monkeypatch):
     cfg = _toy_config()
     path = tmp_path / "o.ckpt.h5"
     s1, params = _toy(t=0.5, step=7, seed=1)
-    jio.write_checkpoint(path, state=s1, params=params, static=St(), config=cfg, dt=0.1, n_steps=10,
+    jck.write_checkpoint(path, state=s1, params=params, static=St(), config=cfg, dt=0.1, n_steps=10,
                          n_snapshots=3, run_id="r1")
-    ck = jio.read_checkpoint(path)
+    ck = jck.read_checkpoint(path)
     assert (ck.step, ck.n_snapshots, ck.n_steps, ck.run_id) == (7, 3, 10, "r1")
     restored = ck.restore_state(s1)
     for a, b in zip(restored.particles, s1.particles):
@@ -226,11 +227,11 @@ def test_checkpoint_round_trip_and_atomic_replace(tmp_path, monkeypatch):
     def boom(group, params):
         raise KeyboardInterrupt("killed mid-write")
 
-    monkeypatch.setattr(jio, "_write_params", boom)
+    monkeypatch.setattr(jck, "_write_params", boom)
     with pytest.raises(KeyboardInterrupt):
-        jio.write_checkpoint(path, state=s2, params=params, static=St(), config=cfg, dt=0.1,
+        jck.write_checkpoint(path, state=s2, params=params, static=St(), config=cfg, dt=0.1,
                              n_steps=10, n_snapshots=4, run_id="r1")
-    assert jio.read_checkpoint(path).step == 7
+    assert jck.read_checkpoint(path).step == 7
 
     # a leaf with the wrong dtype/shape is refused, naming the leaf
     bad_template = s1._replace(particles=s1.particles._replace(r=jnp.zeros((6, 2))))
@@ -242,7 +243,7 @@ def test_unreadable_checkpoint_is_input_error(tmp_path):
     p = tmp_path / "bad.ckpt.h5"
     p.write_bytes(b"not hdf5 at all")
     with pytest.raises(InputError, match="unreadable"):
-        jio.read_checkpoint(p)
+        jck.read_checkpoint(p)
 
 
 def test_vtk_xdmf_reader_reads_the_sidecar(finished_run):

@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
+from jaxsph import checkpoint as jck
 from jaxsph import io as jio
 from jaxsph import cli
 
@@ -44,7 +45,7 @@ def _env():
 
 def _checkpoint_step(path):
     try:
-        return jio.read_checkpoint(path).step
+        return jck.read_checkpoint(path).step
     except Exception:  # not there yet
         return -1
 
@@ -77,7 +78,7 @@ def runs(tmp_path_factory):
     assert killed_after is not None, ("the run finished or failed before it could be killed: "
                                       + victim.stderr.read())
     assert victim.returncode == -signal.SIGKILL
-    resume_step = jio.read_checkpoint(ckpt).step  # the checkpoint the resumed run starts from
+    resume_step = jck.read_checkpoint(ckpt).step  # the checkpoint the resumed run starts from
     return d, killed_after, resume_step
 
 
@@ -89,7 +90,7 @@ def test_killed_run_leaves_no_complete_looking_file(runs):
     assert partial.exists() and not jio.is_complete(partial)
     with h5py.File(partial, "r") as f:
         assert not bool(f.attrs["complete"])
-    ck = jio.read_checkpoint(d / "cut.ckpt.h5")
+    ck = jck.read_checkpoint(d / "cut.ckpt.h5")
     assert ck.step >= killed_after > 0 and ck.step % 400 == 0
 
 

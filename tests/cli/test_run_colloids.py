@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from jaxsph import cli
+from jaxsph import checkpoint as jck
 from jaxsph import io as jio
 from jaxsph.colloids import rigid
 from jaxsph.scenes import sedimentation
@@ -73,7 +74,7 @@ def test_colloid_run_resumes_bit_for_bit(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(jio.OutputWriter, "append", append_then_stop)
     assert cli.main(["run", str(cfg), "--out", str(tmp_path / "cut.h5"), "--quiet"]) == 130
-    assert jio.read_checkpoint(tmp_path / "cut.ckpt.h5").step == 20
+    assert jck.read_checkpoint(tmp_path / "cut.ckpt.h5").step == 20
     monkeypatch.setattr(jio.OutputWriter, "append", real_append)
     assert cli.main(["run", str(cfg), "--out", str(tmp_path / "cut.h5"), "--resume", "--quiet"]) == 0
     ref, cut = jio.read_output(tmp_path / "ref.h5"), jio.read_output(tmp_path / "cut.h5")
@@ -185,7 +186,7 @@ def test_resume_with_force_dt_goes_past_an_in_run_limit(tmp_path, monkeypatch, c
     assert cli.main(["run", str(cfg), "--out", out, "--quiet"]) == 3
     err = capsys.readouterr().err
     assert "contact_damping limit fell" in err and len(err.strip().splitlines()) == 1
-    assert jio.read_checkpoint(tmp_path / "cut.ckpt.h5").step == 20
+    assert jck.read_checkpoint(tmp_path / "cut.ckpt.h5").step == 20
     # without the flag the resumed run stops at the same place again
     assert cli.main(["run", str(cfg), "--out", out, "--resume", "--quiet"]) == 3
     capsys.readouterr()
