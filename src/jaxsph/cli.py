@@ -29,6 +29,8 @@ SUBCOMMANDS = {
     "calibrate": ("jaxsph.calibration", "fit model parameters to PIV data (a calibrate/*.toml campaign)"),
     "sweep": ("jaxsph.sweep", "vmapped sweep of the reduced model over (f, H0)"),
     "reproduce": ("jaxsph.reproduce", "run a paper figure's case (fig2 ... fig11) and write a Markdown report"),
+    "piv": ("jaxsph.analysis.piv.cli", "inspect PIV exports and turn them into velocity profiles"),
+    "export": ("jaxsph.export", "convert a run's HDF5 output to VTU or CSV"),
 }
 
 
