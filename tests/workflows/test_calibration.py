@@ -121,10 +121,26 @@ def test_fit_quadratic_both_optimisers(method, kw):
     # minimum at a = 3 (log transform), b = 0.25 (bounded in (0, 1)), from 40-50 % away
     specs = [C.ParamSpec("a", 4.5, "log"), C.ParamSpec("b", 0.36, "bounded", lower=0.0, upper=1.0)]
     loss = lambda p: (p["a"] / 3.0 - 1.0) ** 2 + 10.0 * (p["b"] - 0.25) ** 2
-    values, hist, conv = C.fit(loss, specs, method=method, progress=False, **({"steps": 60} | kw))
-    assert values["a"] == pytest.approx(3.0, rel=1e-3)
-    assert values["b"] == pytest.approx(0.25, rel=1e-3)
-    assert hist[-1] < 1e-6 * hist[0]
+    tr = C.fit(loss, specs, method=method, progress=False, **({"steps": 60} | kw))
+    assert tr.values["a"] == pytest.approx(3.0, rel=1e-3)
+    assert tr.values["b"] == pytest.approx(0.25, rel=1e-3)
+    assert tr.loss_history[-1] < 1e-6 * tr.loss_history[0]
+
+
+def test_fit_stops_on_the_gradient_norm():
+    """With gtol the fit stops at the first iterate whose gradient norm (in z) is <= gtol, says
+    so, and is then already near the minimum; with gtol = 0 it iterates on to the loss test."""
+    specs = [C.ParamSpec("a", 4.5, "log"), C.ParamSpec("b", 0.36, "bounded", lower=0.0, upper=1.0)]
+    loss = lambda p: (p["a"] / 3.0 - 1.0) ** 2 + 10.0 * (p["b"] - 0.25) ** 2
+    loose = C.fit(loss, specs, steps=60, tol=1e-12, gtol=1e-2, progress=False)
+    full = C.fit(loss, specs, steps=60, tol=1e-12, gtol=0.0, progress=False)
+    assert loose.converged and "gradient norm" in loose.reason and "fit.gtol" in loose.reason
+    g = loose.grad_norm_history
+    assert g[-2] <= 1e-2 and np.all(g[:-2] > 1e-2)  # the stopping iterate is the first below gtol
+    assert len(loose.loss_history) < len(full.loss_history)
+    assert loose.values["a"] == pytest.approx(3.0, rel=2e-2)
+    assert loose.values["b"] == pytest.approx(0.25, rel=2e-2)
+    assert "gradient norm" not in full.reason
 
 
 def test_gauss_newton_matches_linear_least_squares(x64):

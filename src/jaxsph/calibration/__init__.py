@@ -49,9 +49,10 @@ def run_campaign(camp: Campaign, *, progress=True, data=None, dtype=None) -> tup
     t0 = time.perf_counter()
     prob = (TrackProblem if camp.data["kind"] == "track" else Problem)(camp, data, dtype=dtype)
     f = camp.fit
-    values, hist, converged = fit(prob.loss, camp.specs, method=f["method"], steps=f["steps"],
-                                  learning_rate=f["learning_rate"], clip_norm=f["clip_norm"],
-                                  tol=f["tol"], progress=progress, desc=f"calibrate {camp.name}")
+    trace = fit(prob.loss, camp.specs, method=f["method"], steps=f["steps"],
+                learning_rate=f["learning_rate"], clip_norm=f["clip_norm"], tol=f["tol"],
+                gtol=f.get("gtol", 0.0), progress=progress, desc=f"calibrate {camp.name}")
+    values, hist, converged = trace.values, trace.loss_history, trace.converged
     names = [s.name for s in camp.specs]
     # residuals, Jacobian and prediction at the fit, and the prediction at the start values,
     # from one compiled forward-mode function
@@ -65,7 +66,8 @@ def run_campaign(camp: Campaign, *, progress=True, data=None, dtype=None) -> tup
                     cov=cov, init=np.array([s.init for s in camp.specs]), loss_history=hist,
                     chi2_red=chi2, n_data=prob.n_valid, sigma_given=prob.sigma_given,
                     method=f["method"], converged=converged, wall_s=wall,
-                    units=[s.unit for s in camp.specs])
+                    units=[s.unit for s in camp.specs],
+                    extra={"stop_reason": trace.reason})
     if camp.data["kind"] == "track":
         res.extra.update(prob.forward.summary(values, dict(zip(names, stderr)), pred_fit, prob))
     if prob.forward.with_phi_r:

@@ -22,7 +22,7 @@ A campaign TOML (paths relative to the TOML file; every table and key is declare
                  (phi_R_model - phi_R)/phi_R_sigma
   [observable]   width (radial soft-bin / kernel width),
                  reduce = "mean_prediction" | "mean_loss", frames_per_period
-  [fit]          method = "lbfgs" | "adam", steps, learning_rate, clip_norm, tol
+  [fit]          method = "lbfgs" | "adam", steps, learning_rate, clip_norm, tol, gtol
   [params.NAME]  init, transform = "log" | "bounded" | "identity", lower, upper, scale, truth
                  (optional: the generating value of synthetic data, reported only)
   [output]       dir (default: calibrate/out/<name> next to the TOML's folder)
@@ -147,7 +147,10 @@ FIT = S.Table("fit", (
     S.Key("steps", "int", 40, "iterations", low=1),
     S.Key("learning_rate", "float", 0.05, "step size (adam)", low=0.0, open_low=True),
     S.Key("clip_norm", "float", 1.0, "gradient clipping norm", low=0.0, open_low=True),
-    S.Key("tol", "float", 1e-9, "convergence tolerance", low=0.0, open_low=True),
+    S.Key("tol", "float", 1e-9, "converged when the relative loss change stays below this on 3 "
+          "iterations (lbfgs)", low=0.0, open_low=True),
+    S.Key("gtol", "float", 1e-2, "converged when the loss gradient's norm (unconstrained coordinates: a "
+          "unit step is an O(1) change of each parameter) is at most this (0: off)", low=0.0),
 ), doc="The optimiser.")
 PARAM = S.Table("params.NAME", (
     S.Key("init", "float", S.REQUIRED, "start value (physical units)"),

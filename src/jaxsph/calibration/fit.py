@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from typing import Callable, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -155,7 +155,8 @@ class FitResult:
         lines.append(f"chi2/dof = {self.chi2_red:.4g} (n = {self.n_data}, sigma "
                      f"{'given' if self.sigma_given else 'not given: errors scaled by residual variance'}); "
                      f"{self.method}, {len(self.loss_history) - 1} iterations, "
-                     f"{'converged' if self.converged else 'NOT converged'}")
+                     f"{'converged' if self.converged else 'NOT converged'}"
+                     + (f" ({self.extra['stop_reason']})" if self.extra.get("stop_reason") else ""))
         return "\n".join(lines)
 
 
@@ -168,15 +169,29 @@ def make_optimizer(method: str, *, learning_rate=0.05, clip_norm=1.0, memory_siz
     raise ConfigError(f"fit.method: {method!r} unknown; allowed: {', '.join(METHODS)}")
 
 
+class FitTrace(NamedTuple):
+    """What ``fit`` returns: the fitted physical values, the loss per iteration (first entry:
+    the start, last: the end point), the gradient norm per iteration (unconstrained
+    coordinates), whether a convergence test held, and which one (or why it stopped)."""
+
+    values: dict
+    loss_history: np.ndarray
+    grad_norm_history: np.ndarray
+    converged: bool
+    reason: str
+
+
 def fit(loss_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec], *,
-        method="lbfgs", steps=50, learning_rate=0.05, clip_norm=1.0, tol=1e-9,
-        progress=True, desc="calibrate"):
+        method="lbfgs", steps=50, learning_rate=0.05, clip_norm=1.0, tol=1e-9, gtol=0.0,
+        progress=True, desc="calibrate") -> FitTrace:
     """Minimise ``loss_of_params(dict of physical params) -> scalar`` over ``specs``.
 
-    Returns (values dict of physical floats, loss history (np array, first = start),
-    converged flag). Stops when the relative loss decrease over an iteration is below
-    ``tol`` on three consecutive iterations (L-BFGS; in float32 the loss stops changing at
-    ~1e-7 relative), or after ``steps``.
+    Stops after ``steps`` iterations or when converged:
+    - the gradient norm, taken in the unconstrained coordinates z of the transforms (where a
+      unit step is a change of order one of each parameter), is at most ``gtol`` (0: off), or
+    - (L-BFGS) the relative loss change over an iteration is below ``tol`` on three
+      consecutive iterations (in float32 the loss stops changing at ~1e-7 relative).
+    Adam counts as converged when its last loss change is below 1e-3 of the start loss.
     """
     specs = list(specs)
     z0 = to_unconstrained(specs, {s.name: s.init for s in specs})
@@ -203,7 +218,7 @@ def fit(loss_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec],
             upd, state = opt.update(g, state, z)
             return optax.apply_updates(z, upd), state, v, g
 
-    z, hist, converged, stall = z0, [], False, 0
+    z, hist, gnorms, stall, reason = z0, [], [], 0, ""
     bar = tqdm(total=steps, desc=desc, disable=not progress, file=sys.stderr, leave=True)
     best = (np.inf, z0)
     for it in range(steps):
@@ -222,25 +237,34 @@ def fit(loss_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec],
         hist.append(v)
         if v < best[0]:
             best = (v, z)
-        gn = float(jnp.linalg.norm(g))
+        gn = float(jnp.linalg.norm(g))  # the gradient at z (before this iteration's update)
+        gnorms.append(gn)
         bar.set_postfix(loss=f"{v:.4g}", gnorm=f"{gn:.2g}")
         bar.update(1)
         z = z_new
+        if gn <= gtol:
+            reason = f"gradient norm {gn:.2g} <= fit.gtol = {gtol:g} at iteration {it}"
+            break
         if len(hist) >= 2 and method == "lbfgs":
             rel = abs(hist[-2] - hist[-1]) / max(abs(hist[-2]), 1e-300)
             stall = stall + 1 if rel < tol else 0
-            if stall >= 3 or gn == 0.0:
-                converged = True
+            if stall >= 3:
+                reason = (f"relative loss change < fit.tol = {tol:g} on 3 iterations, at iteration {it}")
                 break
     bar.close()
-    v_end = float(step(z, state)[2])  # the loss at z, from the step already compiled
+    v_end, g_end = (float(x) if x.ndim == 0 else float(jnp.linalg.norm(x))
+                    for x in step(z, state)[2:])  # the loss at z, from the step already compiled
     hist.append(v_end)
+    gnorms.append(g_end)
     if v_end > best[0]:  # Adam may end above its best iterate
         z, v_end = best[1], best[0]
-    if method == "adam":
-        converged = len(hist) > 3 and abs(hist[-2] - hist[-1]) <= 1e-3 * abs(hist[0])
+    if method == "adam" and not reason and len(hist) > 3 and abs(hist[-2] - hist[-1]) <= 1e-3 * abs(hist[0]):
+        reason = "last loss change below 1e-3 of the start loss"
+    converged = bool(reason)
+    if not converged:
+        reason = f"stopped after fit.steps = {steps} iterations (gradient norm {g_end:.2g})"
     values = {k: float(x) for k, x in to_physical(specs, z).items()}
-    return values, np.asarray(hist), converged
+    return FitTrace(values, np.asarray(hist), np.asarray(gnorms), converged, reason)
 
 
 def gauss_newton(residual_of_params: Callable[[dict], jax.Array], specs: Sequence[ParamSpec],
