@@ -568,3 +568,17 @@ def test_full_model_campaign_runs_end_to_end(tmp_path, capsys):
     assert set(names) == {"alpha_s", "alpha_r"}
     assert abs(vals["alpha_s"] / slip_data - 1) < 0.03, (vals, slip_data)
     assert vals["alpha_r"] > 0 and np.isfinite(vals["alpha_r"])
+
+
+@pytest.mark.slow
+def test_bundled_calibration_stops_on_convergence_with_the_same_fit(tmp_path):
+    """The bundled campaign stops on its gradient test (fit.gtol) before the loss test would
+    stop it, with fitted values within 0.1 standard errors of the longer fit's."""
+    src = Path(__file__).resolve().parents[2] / "calibrate" / "rollers_vortex.toml"
+    camp = C.load_campaign(src, out_dir=tmp_path / "a")
+    res, _ = C.run_campaign(camp, progress=False)
+    camp.fit["gtol"] = 0.0
+    ref, _ = C.run_campaign(camp, progress=False)
+    assert "fit.gtol" in res.extra["stop_reason"] and "fit.gtol" not in ref.extra["stop_reason"]
+    assert len(res.loss_history) < len(ref.loss_history)
+    assert np.all(np.abs(res.values - ref.values) <= 0.1 * ref.stderr), (res.values, ref.values, ref.stderr)
