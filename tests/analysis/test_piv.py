@@ -58,7 +58,7 @@ def test_openpiv_text_roundtrip_px_units(tmp_path):
     # OpenPIV writes rows from the top of the image: reverse the row order in the file
     p = tmp_path / "exp_0001.txt"
     write_openpiv(p, X[::-1], Y[::-1], U[::-1], V[::-1], flags[::-1], mask[::-1])
-    f = piv.read_text(p, length_unit="px", velocity_unit="px/frame", m_per_px=M_PER_PX, dt_frame=DT)
+    f = piv.read_openpiv(p, m_per_px=M_PER_PX, dt_frame=DT)  # px and px/frame: OpenPIV's units
     assert f.u.shape == (1, NY, NX)
     np.testing.assert_allclose(f.x, X[0] * M_PER_PX, rtol=1e-4)
     np.testing.assert_allclose(f.y, Y[:, 0] * M_PER_PX, rtol=1e-4)
@@ -69,8 +69,7 @@ def test_openpiv_text_roundtrip_px_units(tmp_path):
     np.testing.assert_allclose(f.v[0][ok], V[ok] * M_PER_PX / DT, rtol=1e-4)
     assert f.meta["tool"] == "OpenPIV"
     # accept_interpolated keeps flag 2
-    f2 = piv.read_text(p, length_unit="px", velocity_unit="px/frame", m_per_px=M_PER_PX, fps=1 / DT,
-                       accept_interpolated=True)
+    f2 = piv.read_openpiv(p, m_per_px=M_PER_PX, fps=1 / DT, accept_interpolated=True)
     assert f2.mask[0, 2, 3] and not f2.mask[0, 1, 2]
 
 
@@ -81,7 +80,7 @@ def test_openpiv_old_five_columns_no_header(tmp_path):
     mask[3, 5] = 1
     p = tmp_path / "old.txt"
     np.savetxt(p, np.column_stack([a.ravel() for a in (X, Y, U, V, mask)]), fmt="%.6f")
-    f = piv.read_text(p, length_unit="mm", velocity_unit="mm/s")
+    f = piv.read_openpiv(p, length_unit="mm", velocity_unit="mm/s")
     np.testing.assert_allclose(f.x, X[0] * 1e-3)
     np.testing.assert_allclose(f.u[0][mask == 0], U[mask == 0] * 1e-3, rtol=1e-6, atol=1e-12)
     assert not f.mask[0, 3, 5]
@@ -102,7 +101,7 @@ def test_pivlab_ascii_export_csv(tmp_path):
         lines.append(f"{xx:.8g},{yy:.8g},{uu:.8g},{vv:.8g},0.1,{np.hypot(uu, vv):.8g}")
     p = tmp_path / "PIVlab_0001.txt"
     p.write_text("\n".join(lines) + "\n")
-    f = piv.read_text(p)
+    f = piv.read_pivlab_ascii(p)
     assert f.meta["tool"] == "PIVlab" and f.meta["velocity_unit"] == "m/s"
     assert f.meta["pivlab_calxy"] == pytest.approx(M_PER_PX)
     assert not f.mask[0, 2, 2] and f.mask.sum() == NX * NY - 1
@@ -163,7 +162,7 @@ def test_pivlab_mat_v5_roundtrip(tmp_path):
                          "u_filtered": empty, "v_filtered": empty, "typevector_filtered": empty,
                          "calxy": 1.0, "calu": 1.0, "calv": 1.0,
                          "units": "[px] respectively [px/frame]"})
-    f = piv.read_mat(p, m_per_px=M_PER_PX, dt_frame=DT)
+    f = piv.read_mat(p, m_per_px=M_PER_PX, dt_frame=DT, accept_interpolated=True)
     assert f.meta["tool"] == "PIVlab" and f.meta["pivlab_stage"] == "original"
     assert f.u.shape == (T, NY, NX)
     np.testing.assert_allclose(f.x, X[0] * M_PER_PX, rtol=1e-12)
@@ -231,8 +230,8 @@ def test_pivlab_mat_v73_hdf5(tmp_path):
     write_v73(p, {"x": [X, X], "y": [Y, Y], "u_original": us, "v_original": vs,
                   "typevector_original": ts, "u_filtered": us, "v_filtered": vs,
                   "typevector_filtered": ts, "units": "[m] respectively [m/s]"})
-    f = piv.read_mat(p)
-    assert f.meta["format"] == "mat-v7.3" and f.meta["pivlab_stage"] == "filtered"
+    f = piv.read_mat(p, accept_interpolated=True)
+    assert f.meta["format"] == "pivlab-mat" and f.meta["pivlab_stage"] == "filtered"
     for k in range(2):
         ok = ts[k] != 0
         np.testing.assert_array_equal(f.mask[k], ok)

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsph.analysis.piv import PIVField, RadialProfile, time_average
+from jaxsph.errors import InputError
 
 __all__ = ["grid_average", "bin_average", "time_average_grid", "particle_profile", "PROFILE_COMPONENTS",
            "azimuthal_velocity", "vorticity", "find_vortex_centre", "field_profile"]
@@ -152,6 +153,10 @@ def find_vortex_centre(field: PIVField, *, core_radius=None, iterations=3):
     then a least-squares solid-body fit u = -W (y - yc), v = W (x - xc) over valid vectors
     within ``core_radius`` (default: a quarter of the field's smaller extent) of the current
     centre refines (xc, yc, W); repeated ``iterations`` times.
+
+    A field without rotation has no centre: an ``InputError`` naming the field's source
+    says so when the vorticity vanishes, the fitted rotation rate is zero or not finite, or
+    the fitted centre lies outside the field (then give the centre instead).
     """
     mu, mv, n, _, _ = time_average(field)
     X, Y = field.grid()
@@ -159,8 +164,9 @@ def find_vortex_centre(field: PIVField, *, core_radius=None, iterations=3):
     ok = np.isfinite(om)
     sign = np.sign(np.nansum(om))
     w = np.where(ok, np.clip(sign * om, 0, None), 0.0)
-    if w.sum() == 0:
-        raise ValueError("find_vortex_centre: the field has no vorticity")
+    hint = "give the vortex centre instead (data.centre = [x, y], or --centre X Y)"
+    if not w.sum() > 0:
+        raise InputError(f"{field.source}: no vortex found, the field has no vorticity; {hint}")
     xc, yc = (w * X).sum() / w.sum(), (w * Y).sum() / w.sum()
     if core_radius is None:
         core_radius = 0.25 * min(np.ptp(field.x), np.ptp(field.y))
@@ -179,6 +185,11 @@ def find_vortex_centre(field: PIVField, *, core_radius=None, iterations=3):
         if W == 0:
             break
         xc, yc = -b / W, a / W
+    inside = (field.x[0] <= xc <= field.x[-1]) and (field.y[0] <= yc <= field.y[-1])
+    if not (np.isfinite(W) and W != 0 and inside):
+        raise InputError(f"{field.source}: no vortex found (rotation rate {W:.3g} 1/s, fitted centre "
+                         f"({xc:.3g}, {yc:.3g}) m outside the field x {field.x[0]:.3g}..{field.x[-1]:.3g} m, "
+                         f"y {field.y[0]:.3g}..{field.y[-1]:.3g} m); {hint}")
     return float(xc), float(yc), float(W)
 
 

@@ -22,7 +22,8 @@ import numpy as np
 from jaxsph.errors import InputError
 
 __all__ = ["PIVField", "RadialProfile", "Calibration", "LENGTH_UNITS", "VELOCITY_UNITS", "TIME_UNITS",
-           "length_factor", "velocity_factor", "time_factor", "time_average"]
+           "length_factor", "velocity_factor", "time_factor", "time_average", "flip_y",
+           "stack_frames"]
 
 
 # --------------------------------------------------------------------------- containers
@@ -198,8 +199,8 @@ def _grid_points(x, y, cols: dict, where: str):
 def _regular_axes_from_mesh(X, Y, where: str):
     """Axes of a meshgrid pair (ny, nx) (either orientation of y), checked regular.
 
-    Returns (x (nx,), y (ny,), flip_y) with y ascending; flip_y says the rows must be
-    reversed to match.
+    Returns (x (nx,), y (ny,), rows_descend) with y ascending; rows_descend says the rows
+    must be reversed to match.
     """
     X = np.asarray(X, float)
     Y = np.asarray(Y, float)
@@ -214,42 +215,105 @@ def _regular_axes_from_mesh(X, Y, where: str):
     flip_x = xa.size > 1 and xa[1] < xa[0]
     if flip_x:
         raise InputError(f"{where}: x decreases along columns; expected ascending x")
-    flip_y = ya.size > 1 and ya[1] < ya[0]
-    if flip_y:
+    rows_descend = ya.size > 1 and ya[1] < ya[0]
+    if rows_descend:
         ya = ya[::-1]
     for name, a in (("x", xa), ("y", ya)):
         if a.size > 1:
             d = np.diff(a)
             if np.any(d <= 0) or np.any(np.abs(d - d.mean()) > 0.02 * d.mean()):
                 raise InputError(f"{where}: {name} values do not form a regular grid; a regular PIV grid is required")
-    return xa.copy(), ya.copy(), flip_y
+    return xa.copy(), ya.copy(), rows_descend
 
 
-def _finish(x, y, u, v, valid, times, where, meta) -> PIVField:
+def _finish(x, y, u, v, valid, times, where, meta, *, interpolated=None, accept_interpolated=False) -> PIVField:
+    """Check shapes and apply the validity policy; returns the PIVField.
+
+    valid: (T, ny, nx) or (ny, nx) bool, False = invalid (masked, flagged, disabled);
+    interpolated: same shape, True = a vector the tool replaced or interpolated, kept only
+    with ``accept_interpolated``. Non-finite u or v is always invalid. Excluded vectors
+    become NaN with mask False. meta gets ``counts`` {vectors, valid, invalid, interpolated}
+    (interpolated: how many replaced vectors the file holds, counted as valid only when
+    accepted).
+    """
     u = np.asarray(u, float)
     v = np.asarray(v, float)
     if u.ndim == 2:
         u, v = u[None], v[None]
         valid = None if valid is None else np.asarray(valid)[None]
+        interpolated = None if interpolated is None else np.asarray(interpolated)[None]
     if u.shape != v.shape or u.shape[1:] != (y.size, x.size):
         raise InputError(f"{where}: u {u.shape} and v {v.shape} do not match the grid "
                          f"(ny, nx) = ({y.size}, {x.size})")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise InputError(f"{where}: non-finite (NaN or inf) grid coordinates; every vector needs its x and y")
     ok = np.isfinite(u) & np.isfinite(v)
     if valid is not None:
         valid = np.asarray(valid)
         if valid.shape != u.shape:
             raise InputError(f"{where}: validity mask {valid.shape} does not match u {u.shape}")
         ok &= valid.astype(bool)
+    interp = np.zeros(u.shape, bool)
+    if interpolated is not None:
+        interp = np.asarray(interpolated, bool) & ok
+        if not accept_interpolated:
+            ok &= ~interp
     if not ok.any():
-        raise InputError(f"{where}: no valid vector (all NaN, masked or flagged)")
+        raise InputError(f"{where}: no valid vector (all NaN, masked or flagged"
+                         + ("; interpolated vectors are excluded unless accepted" if interp.any()
+                            and not accept_interpolated else "") + ")")
     u = np.where(ok, u, np.nan)
     v = np.where(ok, v, np.nan)
     if times is not None:
         times = np.asarray(times, float).reshape(-1)
         if times.size != u.shape[0]:
             raise InputError(f"{where}: {times.size} times for {u.shape[0]} frames")
+    meta = dict(meta)
+    meta["counts"] = {"vectors": int(ok.size), "valid": int(ok.sum()), "invalid": int(ok.size - ok.sum()),
+                      "interpolated": int(interp.sum())}
+    meta["accept_interpolated"] = bool(accept_interpolated)
     return PIVField(x=np.asarray(x, float), y=np.asarray(y, float), u=u, v=v, mask=ok,
-                    times=times, source=str(where), meta=dict(meta))
+                    times=times, source=str(where), meta=meta)
+
+
+def flip_y(field: PIVField) -> PIVField:
+    """The field seen with y up, from a file with image y-down coordinates.
+
+    y -> -y and v -> -v (rows reversed so that y stays ascending): a vortex that turns
+    counter-clockwise seen with y up keeps a positive azimuthal velocity.
+    """
+    return field._replace(y=-field.y[::-1], u=field.u[:, ::-1], v=-field.v[:, ::-1],
+                          mask=field.mask[:, ::-1], meta={**field.meta, "y_axis": "down"})
+
+
+def stack_frames(fields, names, where, times=None) -> PIVField:
+    """One time series from fields read separately (files or zones), which must share a grid.
+
+    names: what to call each part in an error (its file or zone); times: (T,) [s] or None
+    (then the parts' own times, when every part has them). Times must increase.
+    """
+    f0 = fields[0]
+    for name, f in zip(names[1:], fields[1:]):
+        if f.shape != f0.shape or not (np.allclose(f.x, f0.x, rtol=1e-6, atol=0)
+                                       and np.allclose(f.y, f0.y, rtol=1e-6, atol=0)):
+            raise InputError(f"{name}: its grid ({f.shape[1]} x {f.shape[0]}, x {f.x[0]:.6g}..{f.x[-1]:.6g} m, "
+                             f"y {f.y[0]:.6g}..{f.y[-1]:.6g} m) differs from that of {names[0]} "
+                             f"({f0.shape[1]} x {f0.shape[0]}, x {f0.x[0]:.6g}..{f0.x[-1]:.6g} m, "
+                             f"y {f0.y[0]:.6g}..{f0.y[-1]:.6g} m); every frame must be on the same grid")
+    if times is None and all(f.times is not None for f in fields):
+        times = np.concatenate([f.times for f in fields])
+    if times is not None:
+        times = np.asarray(times, float)
+        bad = np.flatnonzero(np.diff(times) <= 0)
+        if bad.size:
+            k = int(bad[0])
+            i = np.searchsorted(np.cumsum([f.n_frames for f in fields]), k + 1, side="left")
+            raise InputError(f"{names[min(i + 1, len(names) - 1)]}: frame times do not increase "
+                             f"({times[k]:.6g} s then {times[k + 1]:.6g} s); frames must be in time order")
+    counts = {k: sum(f.meta["counts"][k] for f in fields) for k in f0.meta["counts"]}
+    return PIVField(x=f0.x, y=f0.y, u=np.concatenate([f.u for f in fields]),
+                    v=np.concatenate([f.v for f in fields]), mask=np.concatenate([f.mask for f in fields]),
+                    times=times, source=where, meta={**f0.meta, "counts": counts})
 
 
 def _atomic_path(path):

@@ -1,27 +1,35 @@
-"""MATLAB ``.mat`` PIV files: PIVlab "all frames" export and MatPIV.
+"""MATLAB ``.mat`` PIV files: PIVlab exports and sessions, MatPIV output.
 
-PIVlab: cell arrays x, y, u_original / u_filtered / u_smoothed (the same for v),
-typevector_* (0 masked, 1 regular, 2 filtered/replaced) and a ``units`` string such as
-``'[m] respectively [m/s]'``. MatPIV: matrices x, y, u, v; 3-D u, v are MATLAB-order
-(ny, nx, T). Version-5 files are read with scipy.io.loadmat, version 7.3 (HDF5) with h5py.
+Version-5 files are read with scipy.io.loadmat, version 7.3 (HDF5) with h5py; cell arrays
+keep their MATLAB shape. What the file is follows from its variables:
+
+* ``resultslist``: a PIVlab session (``jaxsph.analysis.piv.pivlab``);
+* ``u_original`` / ``u_filtered`` / ``u_smoothed``: a PIVlab .mat export, all frames (cells)
+  or the current frame (matrices);
+* ``u`` and ``v``: MatPIV (``[x,y,u,v,snr,pkh] = matpiv(...)`` saved with ``save``):
+  matrices x, y, u, v (3-D u, v: MATLAB order (ny, nx, T)); vectors MatPIV's filters
+  removed are NaN; the signal-to-noise ratio ``snr`` and correlation peak height ``pkh``,
+  when saved, are applied again with ``snr_min`` / ``pkh_min`` (MatPIV's snrfilt /
+  peakfilt thresholds). MatPIV files carry no units: length_unit and velocity_unit must be
+  given.
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
-from jaxsph.analysis.piv.field import (Calibration, PIVField, _finish, _regular_axes_from_mesh, length_factor,
-                                       velocity_factor)
+from jaxsph.analysis.piv.field import Calibration, PIVField, _finish, _regular_axes_from_mesh, length_factor, \
+    velocity_factor
+from jaxsph.analysis.piv.pivlab import _frames, pivlab_mat_field, pivlab_session_field
 from jaxsph.errors import InputError
 
-__all__ = ["read_mat"]
+__all__ = ["read_mat", "load_mat"]
 
 
 def _h5_matlab_value(f, obj):
-    """Convert one MATLAB v7.3 (HDF5) dataset to numpy / str / list (cells), MATLAB order."""
+    """One MATLAB v7.3 (HDF5) dataset as numpy / str / object array (cells), MATLAB shape."""
     import h5py
 
     cls = obj.attrs.get("MATLAB_class", b"")
@@ -29,30 +37,33 @@ def _h5_matlab_value(f, obj):
     if isinstance(obj, h5py.Group):
         return {k: _h5_matlab_value(f, obj[k]) for k in obj}
     if obj.attrs.get("MATLAB_empty", 0):
-        return [] if cls == "cell" else np.zeros((0, 0))
+        return np.empty((0, 0), object) if cls == "cell" else np.zeros((0, 0))
     data = obj[()]
     if cls == "cell" or data.dtype == h5py.ref_dtype:
-        # stored transposed: MATLAB (n, 1) cell -> HDF5 (1, n); column-major flattening
-        refs = np.asarray(data).T
-        return [_h5_matlab_value(f, f[r]) for r in refs.reshape(-1, order="F")]
+        refs = np.asarray(data).T  # stored transposed (column-major)
+        out = np.empty(refs.shape, object)
+        for idx in np.ndindex(refs.shape):
+            out[idx] = _h5_matlab_value(f, f[refs[idx]])
+        return out
     if cls == "char":
         return "".join(chr(c) for c in np.asarray(data).T.reshape(-1, order="F"))
     return np.asarray(data).T
 
 
-def _load_mat(path):
-    """All variables of a .mat file as {name: ndarray | str | list-of-cells}."""
+def load_mat(path):
+    """All variables of a .mat file as {name: ndarray | str | object array (cells)}, and the
+    MATLAB file version ("5" or "7.3")."""
     import h5py
     import scipy.io
 
     where = str(path)
-    if not Path(path).exists():
+    if not Path(path).is_file():
         raise InputError(f"{where}: file not found")
     if h5py.is_hdf5(path):
         try:
             with h5py.File(path, "r") as f:
                 return {k: _h5_matlab_value(f, f[k]) for k in f if not k.startswith("#")}, "7.3"
-        except (OSError, KeyError, ValueError) as exc:
+        except (OSError, KeyError, ValueError, TypeError) as exc:
             raise InputError(f"{where}: corrupt MATLAB v7.3 file ({type(exc).__name__})") from None
     try:
         raw = scipy.io.loadmat(path, squeeze_me=False, struct_as_record=False)
@@ -63,120 +74,81 @@ def _load_mat(path):
     for k, val in raw.items():
         if k.startswith("__"):
             continue
-        if isinstance(val, np.ndarray) and val.dtype == object:
-            out[k] = [np.asarray(c) if not isinstance(c, str) else c for c in val.reshape(-1, order="F")]
-        elif isinstance(val, np.ndarray) and val.dtype.kind == "U":
+        if isinstance(val, np.ndarray) and val.dtype.kind == "U":
             out[k] = "".join(val.reshape(-1).tolist())
         else:
             out[k] = np.asarray(val)
     return out, "5"
 
 
-def _as_frames(val, name, where):
-    """A MATLAB variable as a list of 2-D frames (cell arrays or a 2-D / 3-D matrix)."""
-    if isinstance(val, list):
-        frames = [np.asarray(c, float) if np.size(c) else None for c in val]
-        return frames
-    a = np.asarray(val)
-    if a.dtype.kind not in "fiu":
-        raise InputError(f"{where}: variable {name!r} is not numeric (dtype {a.dtype})")
-    a = a.astype(float)
-    if a.ndim == 2:
-        return [a]
-    if a.ndim == 3:
-        return [a[:, :, k] for k in range(a.shape[2])]
-    raise InputError(f"{where}: variable {name!r} has shape {a.shape}; expected 2-D or (ny, nx, T)")
-
-
 def read_mat(path, *, stage="auto", frames=None, length_unit=None, velocity_unit=None,
-             m_per_px=None, dt_frame=None, fps=None, accept_interpolated=True) -> PIVField:
-    """Read a PIVlab or MatPIV ``.mat`` file (v5 via scipy.io, v7.3 via h5py).
+             m_per_px=None, dt_frame=None, fps=None, accept_interpolated=False, snr_min=None,
+             pkh_min=None) -> PIVField:
+    """Read a PIVlab export or session, or a MatPIV file (v5 or v7.3); y as in the file.
 
-    stage (PIVlab): "auto" (smoothed if present, else filtered, else original),
-    "original", "filtered" or "smoothed". frames: optional list of 0-based frame indices.
-    PIVlab typevector 0 (masked) is invalid; 2 (filtered/replaced) is kept unless
-    ``accept_interpolated=False``. Units: PIVlab's ``units`` string is used when present;
-    MatPIV files carry no units, so length_unit and velocity_unit must be given.
+    stage (PIVlab): "auto" (smoothed if present, else filtered, else original), "original",
+    "filtered" or "smoothed". frames: optional list of 0-based frame indices (PIVlab).
+    Vector type 0 (masked) is invalid, 2 (filtered: interpolated) excluded unless
+    ``accept_interpolated``. snr_min / pkh_min (MatPIV): vectors with snr < snr_min or
+    pkh < pkh_min are invalid.
     """
     where = str(path)
     cal = Calibration(m_per_px=m_per_px, dt_frame=dt_frame, fps=fps)
-    vars_, version = _load_mat(path)
+    vars_, version = load_mat(path)
     meta = {"format": f"mat-v{version}"}
+    if "resultslist" in vars_:
+        return pivlab_session_field(where, vars_, stage=stage, frames=frames, cal=cal,
+                                    accept_interpolated=accept_interpolated,
+                                    meta={**meta, "format": "pivlab-session"})
     for need in ("x", "y"):
         if need not in vars_:
-            raise InputError(f"{where}: variable {need!r} missing; have {sorted(vars_)}; "
-                             f"expected PIVlab (x, y, u_original, ...) or MatPIV (x, y, u, v)")
-    if "u_original" in vars_ or "u_filtered" in vars_:
-        meta["tool"] = "PIVlab"
-        stages = {"original": ("u_original", "v_original", "typevector_original"),
-                  "filtered": ("u_filtered", "v_filtered", "typevector_filtered"),
-                  "smoothed": ("u_smoothed", "v_smoothed", "typevector_filtered")}
-        if stage not in ("auto", *stages):
-            raise InputError(f"{where}: stage {stage!r} unknown; allowed: auto, {', '.join(stages)}")
+            raise InputError(f"{where}: variable {need!r} missing; have {', '.join(sorted(vars_)) or 'none'}; "
+                             f"expected PIVlab (x, y, u_original, ...), a PIVlab session (resultslist) or "
+                             f"MatPIV (x, y, u, v)")
+    if any(k in vars_ for k in ("u_original", "u_filtered", "u_smoothed")):
+        return pivlab_mat_field(where, vars_, stage=stage, frames=frames, length_unit=length_unit,
+                                velocity_unit=velocity_unit, cal=cal, accept_interpolated=accept_interpolated,
+                                meta={**meta, "format": "pivlab-mat"})
+    for need in ("u", "v"):
+        if need not in vars_:
+            raise InputError(f"{where}: no velocity variable ({need!r} missing; have {', '.join(sorted(vars_))}); "
+                             f"expected MatPIV (x, y, u, v) or PIVlab (u_original, ...)")
+    return _matpiv(where, vars_, length_unit, velocity_unit, cal, snr_min, pkh_min, meta)
 
-        def present(s):
-            un = stages[s][0]
-            return un in vars_ and any(
-                c is not None for c in _as_frames(vars_[un], un, where))
 
-        if stage == "auto":
-            stage = next((s for s in ("smoothed", "filtered", "original") if present(s)), None)
-            if stage is None:
-                raise InputError(f"{where}: PIVlab file has no velocity frames (u_original/u_filtered/u_smoothed all empty)")
-        elif not present(stage):
-            raise InputError(f"{where}: PIVlab stage {stage!r} has no data; try stage='auto'")
-        un, vn, tn = stages[stage]
-        meta["pivlab_stage"] = stage
-        units = vars_.get("units")
-        if isinstance(units, str) and length_unit is None and velocity_unit is None:
-            found = re.findall(r"\[([^\]]+)\]", units)
-            if len(found) == 2:
-                length_unit, velocity_unit = found
-        us, vs = _as_frames(vars_[un], un, where), _as_frames(vars_[vn], vn, where)
-        ts = _as_frames(vars_[tn], tn, where) if tn in vars_ else [None] * len(us)
-    else:
-        meta["tool"] = "MatPIV"
-        for need in ("u", "v"):
-            if need not in vars_:
-                raise InputError(f"{where}: variable {need!r} missing; have {sorted(vars_)}")
-        us, vs = _as_frames(vars_["u"], "u", where), _as_frames(vars_["v"], "v", where)
-        ts = [None] * len(us)
-    xs, ys = _as_frames(vars_["x"], "x", where), _as_frames(vars_["y"], "y", where)
-    if len(xs) == 1 and len(us) > 1:
-        xs, ys = xs * len(us), ys * len(us)
-    if not (len(xs) == len(ys) == len(us) == len(vs) == len(ts)):
-        raise InputError(f"{where}: frame counts differ (x {len(xs)}, y {len(ys)}, u {len(us)}, v {len(vs)})")
-    idx = [k for k in range(len(us)) if us[k] is not None and vs[k] is not None]
-    if frames is not None:
-        bad = [k for k in frames if k not in idx]
-        if bad:
-            raise InputError(f"{where}: frames {bad} not available; frames with data: {idx}")
-        idx = list(frames)
-    if not idx:
-        raise InputError(f"{where}: no frame with velocity data")
+def _matpiv(where, vars_, length_unit, velocity_unit, cal, snr_min, pkh_min, meta):
     if length_unit is None or velocity_unit is None:
-        raise InputError(f"{where}: {meta['tool']} file does not state units; pass "
-                         f"length_unit= and velocity_unit= (e.g. 'px' and 'px/frame')")
+        raise InputError(f"{where}: MatPIV file does not state units; pass length_unit= and velocity_unit= "
+                         f"(e.g. 'px' and 'px/frame', or 'm' and 'm/s' after MatPIV's world coordinates)")
     lf, vf = length_factor(length_unit, cal, where), velocity_factor(velocity_unit, cal, where)
-    gx, gy, flip = _regular_axes_from_mesh(xs[idx[0]], ys[idx[0]], where)
-    U, Vv, M = [], [], []
-    for k in idx:
-        if np.shape(xs[k]) != np.shape(xs[idx[0]]) or not np.allclose(xs[k], xs[idx[0]]) \
-                or not np.allclose(ys[k], ys[idx[0]]):
-            raise InputError(f"{where}: frame {k} has a different grid from frame {idx[0]}")
-        uk, vk = np.asarray(us[k], float), np.asarray(vs[k], float)
-        if uk.shape != np.shape(xs[k]) or vk.shape != uk.shape:
-            raise InputError(f"{where}: frame {k}: u {uk.shape} / v {vk.shape} do not match x {np.shape(xs[k])}")
-        ok = np.ones(uk.shape, bool)
-        if ts[k] is not None:
-            tv = np.asarray(ts[k])
-            if tv.shape != uk.shape:
-                raise InputError(f"{where}: frame {k}: typevector {tv.shape} does not match u {uk.shape}")
-            ok &= (tv == 1) | (accept_interpolated & (tv == 2))
+    for name in ("x", "y", "u", "v"):
+        a = vars_[name]
+        if not (isinstance(a, np.ndarray) and a.dtype.kind in "fiu" and a.ndim in (2, 3) and a.size):
+            raise InputError(f"{where}: variable {name!r} is not a numeric matrix (got {np.shape(a)})")
+    x, y = vars_["x"].astype(float), vars_["y"].astype(float)
+    if x.ndim != 2:
+        raise InputError(f"{where}: x has shape {x.shape}; expected a 2-D grid")
+    us, vs = _frames(vars_["u"]), _frames(vars_["v"])
+    gx, gy, flip = _regular_axes_from_mesh(x, y, where)
+    U, V, M = [], [], []
+    filters = [(name, vars_.get(name), lim) for name, lim in (("snr", snr_min), ("pkh", pkh_min))]
+    for k, (uk, vk) in enumerate(zip(us, vs)):
+        if uk is None or vk is None or uk.shape != x.shape or vk.shape != x.shape:
+            raise InputError(f"{where}: frame {k}: u {np.shape(uk)} / v {np.shape(vk)} do not match x {x.shape}")
+        ok = np.ones(x.shape, bool)
+        for name, val, lim in filters:
+            if lim is None:
+                continue
+            if val is None:
+                raise InputError(f"{where}: {name}_min given but the file holds no {name!r} variable")
+            fr = _frames(val)
+            if len(fr) != len(us) or fr[k] is None or fr[k].shape != x.shape:
+                raise InputError(f"{where}: {name!r} {np.shape(val)} does not match u {np.shape(vars_['u'])}")
+            ok &= fr[k] >= lim
         if flip:
             uk, vk, ok = uk[::-1], vk[::-1], ok[::-1]
         U.append(uk * vf)
-        Vv.append(vk * vf)
+        V.append(vk * vf)
         M.append(ok)
-    meta.update(length_unit=length_unit, velocity_unit=velocity_unit, frames=idx)
-    return _finish(gx * lf, gy * lf, np.stack(U), np.stack(Vv), np.stack(M), None, where, meta)
+    meta = dict(meta, format="matpiv", tool="MatPIV", length_unit=length_unit, velocity_unit=velocity_unit)
+    return _finish(gx * lf, gy * lf, np.stack(U), np.stack(V), np.stack(M), None, where, meta)

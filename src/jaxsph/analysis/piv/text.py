@@ -1,11 +1,11 @@
 """Plain-text / CSV PIV frames and radial profiles.
 
-* ``read_text``: one frame of OpenPIV ``tools.save`` output (``# x y u v flags mask``, tab
-  separated; older files ``x y u v mask``; flags > 0 and mask != 0 mark invalid vectors) or
-  a PIVlab ASCII export (optional info lines, then ``x [m],y [m],u [m/s],v [m/s],...``;
-  masked vectors are NaN). The delimiter (comma, semicolon, tab, whitespace) is detected;
-  columns are found by header name or given as ``columns={"x": 0, "u": "Vx", ...}``; units
-  in square brackets in the header (``x [mm]``) are used unless given as arguments.
+* ``parse_table`` / ``read_lines``: the table parser the text formats share (comment and
+  info lines, an optional header with units in brackets, ``x [mm]``; the delimiter --
+  semicolon, tab, comma or whitespace -- detected; decimal commas; CRLF).
+* ``read_text``: one frame of a generic table; columns found by header name or given as
+  ``columns={"x": 0, "u": "Vx", ...}``. The tools' own layouts: ``openpiv``, ``pivlab``,
+  ``davis``, ``tecplot``.
 * ``read_profile`` / ``write_profile``: columns r, V (also v_theta, vtheta, v), optional
   sigma (also err, std).
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
+from typing import NamedTuple, Optional
 
 import numpy as np
 
@@ -22,20 +23,37 @@ from jaxsph.analysis.piv.field import (Calibration, PIVField, RadialProfile, _at
                                        _norm_unit, length_factor, velocity_factor)
 from jaxsph.errors import InputError
 
-__all__ = ["read_text", "read_profile", "write_profile"]
+__all__ = ["read_text", "read_profile", "write_profile", "parse_table", "read_lines", "Table",
+           "table_field", "validity_columns"]
 
 
 _ROLE_NAMES = {
-    "x": ("x",), "y": ("y",), "u": ("u", "vx", "ux", "u_x"), "v": ("v", "vy", "uy", "u_y"),
-    "flags": ("flags", "flag"), "mask": ("mask",), "valid": ("valid", "typevector"),
+    "x": ("x",), "y": ("y",), "u": ("u", "vx", "ux", "u_x", "velocity u"),
+    "v": ("v", "vy", "uy", "u_y", "velocity v"),
+    "flags": ("flags", "flag"), "mask": ("mask",), "valid": ("valid", "isvalid"),
+    "typevector": ("vector type", "typevector"),
     "r": ("r", "radius", "distance"), "V": ("v", "v_theta", "vtheta", "vphi", "u_theta", "speed"),
     "sigma": ("sigma", "err", "error", "std", "sd", "stderr", "dv"),
 }
 _HEADER_TOKEN = re.compile(r"^\s*([^\[\(]*?)\s*(?:[\[\(]\s*([^\]\)]*)\s*[\]\)])?\s*$")
+_DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+(?:[eE][+-]?\d+)?$")
+
+
+class Table(NamedTuple):
+    """A parsed text table: header names (lower case) and units (or None), the numbers
+    (rows, columns), the lines before the header (info / comment lines), the delimiter
+    (None: whitespace) and whether decimal commas were read."""
+
+    names: Optional[list]
+    units: Optional[list]
+    data: np.ndarray
+    info: list
+    delimiter: Optional[str]
+    decimal_comma: bool
 
 
 def _detect_delimiter(line: str):
-    for d in (",", ";", "\t"):
+    for d in (";", "\t", ","):
         if d in line:
             return d
     return None  # whitespace
@@ -43,7 +61,7 @@ def _detect_delimiter(line: str):
 
 def _split(line: str, delim):
     parts = line.split(delim) if delim else line.split()
-    return [p.strip() for p in parts]
+    return [p.strip().strip('"').strip("'").strip() for p in parts]
 
 
 def _is_number(tok: str) -> bool:
@@ -54,53 +72,78 @@ def _is_number(tok: str) -> bool:
         return tok.lower() in ("nan", "inf", "-inf")
 
 
-def _read_table(path, delimiter=None):
-    """Read a text table: header names (or None), unit per column, float data, metadata lines."""
+def read_lines(path) -> list:
+    """The non-blank lines of a text file (CRLF or LF), or a one-line InputError."""
     where = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8", errors="strict")
+        raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise InputError(f"{where}: file not found") from None
+    except IsADirectoryError:
+        raise InputError(f"{where}: is a directory; expected a PIV export file") from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise InputError(f"{where}: not a text file (undecodable bytes); expected a CSV/text table") from None
-    lines = [ln.rstrip("\r\n") for ln in text.splitlines()]
-    lines = [ln for ln in lines if ln.strip()]
+        # Windows tools write latin-1 ("µm"); bytes 0x80-0x9f or NUL mean binary data
+        if b"\x00" in raw or any(0x80 <= b <= 0x9F for b in raw):
+            raise InputError(f"{where}: not a text file (undecodable bytes); expected a CSV/text table") from None
+        text = raw.decode("latin-1")
+    if "\x00" in text:
+        raise InputError(f"{where}: not a text file (NUL bytes); expected a CSV/text table")
+    return [ln for ln in text.splitlines() if ln.strip()]
+
+
+def parse_table(lines, where, delimiter=None) -> Table:
+    """Parse text lines into a ``Table``: comment (#, %) and info lines, an optional header
+    whose token count matches the data, then numeric rows (NaN allowed). Semicolon- or
+    tab-separated numbers may use decimal commas."""
     first_data = None
+    decimal_comma = False
     for i, ln in enumerate(lines):
-        body = ln.lstrip()
+        body = ln.strip()
         if body.startswith("#") or body.startswith("%"):
             continue
         d = delimiter if delimiter is not None else _detect_delimiter(body)
         toks = _split(body, d)
+        if d != "," and any(_DECIMAL_COMMA.match(t) for t in toks):
+            decimal_comma = True
+            toks = [t.replace(",", ".") for t in toks]
         if toks and all(_is_number(t) for t in toks):
             first_data = i
             break
+        decimal_comma = False
     if first_data is None:
         raise InputError(f"{where}: no numeric rows; expected a table of numbers")
-    delim = delimiter if delimiter is not None else _detect_delimiter(lines[first_data])
+    delim = delimiter if delimiter is not None else _detect_delimiter(lines[first_data].strip())
+    ncol = len(_split(lines[first_data].strip(), delim))
     names = units = None
     info = lines[:first_data]
     if info:
-        head = info[-1].lstrip().lstrip("#%").strip()
+        head = info[-1].strip().lstrip("#%").strip()
         toks = _split(head, delim)
-        ncol = len(_split(lines[first_data], delim))
-        if len(toks) == ncol:
+        if len(toks) == ncol and not all(_is_number(t) for t in toks):
             names, units = [], []
             for t in toks:
                 m = _HEADER_TOKEN.match(t)
-                names.append((m.group(1) if m else t).strip().lower())
-                units.append(m.group(2) if m and m.group(2) else None)
+                names.append(" ".join((m.group(1) if m else t).split()).lower())
+                units.append(m.group(2).strip() if m and m.group(2) else None)
             info = info[:-1]
     rows = []
     for k, ln in enumerate(lines[first_data:], start=first_data):
         toks = _split(ln.strip(), delim)
+        if decimal_comma:
+            toks = [t.replace(",", ".") for t in toks]
         if not all(_is_number(t) for t in toks):
-            raise InputError(f"{where}: line {k + 1} is not numeric: {ln.strip()[:60]!r}")
+            raise InputError(f"{where}: data row {k - first_data + 1} is not numeric: {ln.strip()[:60]!r}")
+        if len(toks) != ncol:
+            raise InputError(f"{where}: data row {k - first_data + 1} has {len(toks)} columns, the first "
+                             f"row {ncol} (rows have different numbers of columns: truncated or corrupt file?)")
         rows.append([float(t) for t in toks])
-    widths = {len(r) for r in rows}
-    if len(widths) != 1:
-        raise InputError(f"{where}: rows have different numbers of columns {sorted(widths)}")
-    return names, units, np.asarray(rows, float), info
+    return Table(names, units, np.asarray(rows, float), info, delim, decimal_comma)
+
+
+def _read_table(path, delimiter=None) -> Table:
+    return parse_table(read_lines(path), str(path), delimiter)
 
 
 def _resolve_columns(names, ncol, columns, roles_required, roles_optional, where, positional):
@@ -159,57 +202,81 @@ def _pick_unit(given, header_units, idxs, where, kind):
     return hdr
 
 
-def _pivlab_calibration_from_info(info):
-    """PIVlab info line: 'conversion factor xy (px -> m): 1, conversion factor uv ...'."""
-    meta = {}
-    for ln in info:
-        if "PIVlab" in ln:
-            meta["tool"] = "PIVlab"
-        m = re.search(r"conversion factor xy \(px -> m\):\s*([0-9.eE+-]+)", ln)
-        if m:
-            meta["pivlab_calxy"] = float(m.group(1))
-        m = re.search(r"conversion factor uv \(px/frame -> m/s\):\s*([0-9.eE+-]+)", ln)
-        if m:
-            meta["pivlab_caluv"] = float(m.group(1))
-    return meta
+def table_field(table: Table, col: dict, where, *, length_unit, velocity_unit, cal: Calibration,
+                valid=None, interpolated=None, accept_interpolated=False, meta=None) -> PIVField:
+    """A PIVField from a table's x, y, u, v columns (indices in ``col``), in SI units.
+
+    length_unit / velocity_unit: the units of the columns (checked against the header's);
+    valid / interpolated: per-row bool arrays or None.
+    """
+    lu = _pick_unit(length_unit, table.units, [col["x"], col["y"]], where, "length")
+    vu = _pick_unit(velocity_unit, table.units, [col["u"], col["v"]], where, "velocity")
+    lf, vf = length_factor(lu, cal, where), velocity_factor(vu, cal, where)
+    d = table.data
+    x, y = d[:, col["x"]] * lf, d[:, col["y"]] * lf
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        bad = int(np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))[0]) + 1
+        raise InputError(f"{where}: non-finite (NaN or inf) x or y in data row {bad}; every vector needs "
+                         f"its grid coordinates")
+    n = d.shape[0]
+    cols = {"u": d[:, col["u"]] * vf, "v": d[:, col["v"]] * vf,
+            "valid": np.ones(n, bool) if valid is None else np.asarray(valid, bool),
+            "interp": np.zeros(n, bool) if interpolated is None else np.asarray(interpolated, bool)}
+    gx, gy, g = _grid_points(x, y, cols, where)
+    meta = dict(meta or {}, length_unit=lu, velocity_unit=vu)
+    return _finish(gx, gy, g["u"], g["v"], g["valid"], None, where, meta, interpolated=g["interp"],
+                   accept_interpolated=accept_interpolated)
 
 
 def read_text(path, *, columns=None, delimiter=None, length_unit=None, velocity_unit=None,
               m_per_px=None, dt_frame=None, fps=None, accept_interpolated=False) -> PIVField:
-    """Read one PIV frame from an OpenPIV / PIVlab / generic text or CSV file.
+    """Read one PIV frame from a generic text or CSV table with a header (or ``columns``).
 
-    columns: optional {role: header name or 0-based index}, roles x, y, u, v, flags, mask,
-    valid. flags > 0 (OpenPIV: 1 invalid, 2 interpolated; ``accept_interpolated`` keeps 2)
-    and mask != 0 mark invalid vectors; valid == 0 marks invalid vectors.
-    length_unit / velocity_unit: override or supply the units (allowed: ``piv.field``);
-    px-based units need m_per_px [m/px] and dt_frame [s] or fps.
+    columns: optional {role: header name or 0-based index}, roles x, y, u, v and the
+    validity columns flags (OpenPIV convention: 0 valid, 1 invalid, 2 interpolated), mask
+    (nonzero: masked), valid (0: invalid) and typevector (PIVlab convention: 0 masked,
+    1 valid, 2 interpolated). Headerless files need 4 columns x y u v or ``columns``.
+    length_unit / velocity_unit: supply the units or check the header's (allowed:
+    ``piv.field``); px-based units need m_per_px [m/px] and dt_frame [s] or fps [1/s].
+    Interpolated vectors are excluded unless ``accept_interpolated``.
     """
     where = str(path)
     cal = Calibration(m_per_px=m_per_px, dt_frame=dt_frame, fps=fps)
-    names, hunits, data, info = _read_table(path, delimiter)
-    positional = {4: ("x", "y", "u", "v"), 5: ("x", "y", "u", "v", "mask"),
-                  6: ("x", "y", "u", "v", "flags", "mask")}
-    col = _resolve_columns(names, data.shape[1], columns, ["x", "y", "u", "v"],
-                           ["flags", "mask", "valid"], where, positional)
-    meta = _pivlab_calibration_from_info(info)
-    if names and "flags" in names and "mask" in names:
-        meta.setdefault("tool", "OpenPIV")
-    lu = _pick_unit(length_unit, hunits, [col["x"], col["y"]], where, "length")
-    vu = _pick_unit(velocity_unit, hunits, [col["u"], col["v"]], where, "velocity")
-    lf, vf = length_factor(lu, cal, where), velocity_factor(vu, cal, where)
-    valid = np.ones(data.shape[0], bool)
-    if "flags" in col:
+    t = _read_table(path, delimiter)
+    col = _resolve_columns(t.names, t.data.shape[1], columns, ["x", "y", "u", "v"],
+                           ["flags", "mask", "valid", "typevector"], where, {4: ("x", "y", "u", "v")})
+    valid, interp = validity_columns(t.data, col, where)
+    return table_field(t, col, where, length_unit=length_unit, velocity_unit=velocity_unit, cal=cal,
+                       valid=valid, interpolated=interp, accept_interpolated=accept_interpolated,
+                       meta={"format": "text"})
+
+
+def validity_columns(data, col, where):
+    """(valid, interpolated) per row from the flags / mask / valid / typevector columns."""
+    n = data.shape[0]
+    valid, interp = np.ones(n, bool), np.zeros(n, bool)
+    if "flags" in col:  # OpenPIV: 0 valid, 1 invalid, 2 interpolated
         f = data[:, col["flags"]]
-        valid &= (f == 0) | (accept_interpolated & (f == 2))
+        _check_codes(f, (0, 1, 2), where, "flags (0 valid, 1 invalid, 2 interpolated)")
+        valid &= f != 1
+        interp |= f == 2
     if "mask" in col:
         valid &= data[:, col["mask"]] == 0
     if "valid" in col:
         valid &= data[:, col["valid"]] != 0
-    x, y = data[:, col["x"]] * lf, data[:, col["y"]] * lf
-    gx, gy, g = _grid_points(x, y, {"u": data[:, col["u"]] * vf, "v": data[:, col["v"]] * vf,
-                                    "valid": valid}, where)
-    meta.update(length_unit=lu, velocity_unit=vu, format="text")
-    return _finish(gx, gy, g["u"], g["v"], g["valid"], None, where, meta)
+    if "typevector" in col:  # PIVlab: 0 masked, 1 valid, 2 interpolated
+        tv = data[:, col["typevector"]]
+        _check_codes(tv, (0, 1, 2), where, "vector type (0 masked, 1 valid, 2 interpolated)")
+        valid &= tv != 0
+        interp |= tv == 2
+    return valid, interp
+
+
+def _check_codes(vals, allowed, where, what):
+    bad = ~np.isin(vals, allowed)
+    if bad.any():
+        raise InputError(f"{where}: column {what} holds {vals[bad][0]:g}; allowed: "
+                         f"{', '.join(map(str, allowed))}")
 
 
 def read_profile(path, *, columns=None, delimiter=None, length_unit=None,
@@ -222,7 +289,8 @@ def read_profile(path, *, columns=None, delimiter=None, length_unit=None,
     """
     where = str(path)
     cal = Calibration()
-    names, hunits, data, _ = _read_table(path, delimiter)
+    t = _read_table(path, delimiter)
+    names, hunits, data = t.names, t.units, t.data
     col = _resolve_columns(names, data.shape[1], columns, ["r", "V"], ["sigma"], where,
                            {2: ("r", "V"), 3: ("r", "V", "sigma")})
     lu = _pick_unit(length_unit, hunits, [col["r"]], where, "length")
