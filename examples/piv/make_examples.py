@@ -6,7 +6,7 @@ Every writer here follows the tool's documented export layout with numpy, scipy.
 only (not jaxsph's readers or writers), so the files stand for what the tools write; the
 tests (tests/analysis/test_piv_formats.py, tests/workflows/test_calibration_piv.py) use the
 same writers on their own fields. The vortex: a Lamb-Oseen vortex turning counter-clockwise
-seen with y up (core radius 0.5 mm, peak azimuthal speed ~0.9 mm/s) centred at
+seen with y up (core radius 0.5 mm, peak azimuthal speed 1.0 mm/s) centred at
 (1.7 mm, 1.2 mm) of a 16 x 12 grid, spacing 16 px = 0.2 mm (m_per_px = 12.5 um/px), three
 frames 0.05 s apart (dt_frame = 0.05 s) with 2 % noise; a masked patch, one invalid and one
 interpolated vector per frame.
