@@ -1,8 +1,9 @@
-"""HDF5 output with an XDMF sidecar for ParaView.
+"""HDF5 output with XDMF sidecars for ParaView and meshio.
 
 Output file ``FILE.h5`` (format ``jaxsph.output``, version 1)
 --------------------------------------------------------------
-Time-major datasets, one row per snapshot (T snapshots, N particles, ``dim`` = 2 or 3)::
+Time-major datasets, one row per snapshot (T snapshots, N particles, ``dim`` = 2 or 3;
+units are SI as below, or the scene's own units, see "Units")::
 
     /time   (T,)         float64  simulated time of each snapshot          units "s"
     /step   (T,)         int64    step counter of each snapshot            units "1"
@@ -11,12 +12,13 @@ Time-major datasets, one row per snapshot (T snapshots, N particles, ``dim`` = 2
     /rho    (T, N)       float    densities                                units "kg/m^3"
     /p      (T, N)       float    pressures (Tait equation of state)       units "Pa"
     /kind   (N,)         int32    0 fluid, 1 wall, 2 colloid (stored once) units "1"
-    /mass   (N,)         float    particle masses (stored once)            units "kg"
+    /mass   (N,)         float    particle masses (stored once)            units "kg" (2D: "kg/m")
     /params/<name>       float    the physical parameters (``Params``), each with units
 
 Scenes with rigid colloids (``rigid.ColloidScene``; ``n_colloid > 0`` rows of kind 2 are the
 colloids' member particles) also write one row per snapshot of each colloid's rigid state
-(nc colloids; 2D: orient is the angle, omega and torque the z component)::
+(nc colloids; 2D: orient is the angle, omega and torque the z component; 2D quantities are
+per unit length)::
 
     /colloids/R        (T, nc, dim)       centres                         units "m"
     /colloids/V        (T, nc, dim)       centre velocities               units "m/s"
@@ -26,21 +28,25 @@ colloids' member particles) also write one row per snapshot of each colloid's ri
     /colloids/torque   /t_hydro           total / hydrodynamic torque     units "N m" (2D: N)
     /setup/bodies/<leaf>, /setup/external/<leaf>   the rigid bodies (members, masses, moments,
                        free flags) and the external drive (field, trap, wall), stored once
+                       (``SETUP_UNITS``)
 
 A partial file (see below) has its datasets at the planned size T from the start; rows not
 written yet have ``step = -1`` (``read_output`` returns the written rows only).
 
-Every dataset carries a ``units`` attribute (SI; a nondimensional scene is written in its own
-consistent units, which the scene's documentation states) and a ``description``.
-Floats are stored in the precision the run used (float32 by default).
+Units: every dataset carries a ``units`` attribute and a ``description``. The root attribute
+``unit_system`` says which: "SI" (the fluid scenes), or "scene" (the rigid-colloid scenes,
+which are nondimensional): then ``units`` is written in the scene's units of length, time,
+mass and magnetic field, L, T, M and B ("L/T" for a velocity, "M/(L T^2)" for a pressure);
+the scene's documentation states them (e.g. colloid radius, fluid density and kinematic
+viscosity = 1). Floats are stored in the precision the run used (float32 by default).
 
 Root attributes: ``format = "jaxsph.output"``, ``format_version = 1``, ``jaxsph_version``,
 ``created`` (UTC, ISO 8601), ``run_id`` (shared with the run's checkpoints), ``config_toml``
 and ``config_json`` (the whole resolved run configuration, every default filled in; the TOML
 text is a valid config for ``jaxsph run``), ``static_json`` (the ``Static`` settings), ``dt``
 [s], ``n_steps`` (steps planned to ``t_end``), ``dim``, ``n_particles``, ``n_fluid``,
-``n_wall``, ``n_colloid``, ``scene``, ``status`` ("running", "complete", "unstable: ...",
-"interrupted") and ``complete`` (bool).
+``n_wall``, ``n_colloid``, ``scene``, ``unit_system``, ``status`` ("running", "complete",
+"unstable: ...", "interrupted") and ``complete`` (bool).
 
 Completeness: a run writes ``FILE.h5.partial`` and, only after the last snapshot, sets
 ``complete = True`` and ``status = "complete"``, closes, fsyncs and renames it to
@@ -49,11 +55,16 @@ Completeness: a run writes ``FILE.h5.partial`` and, only after the last snapshot
 rename, which ``jaxsph run --resume`` then finishes). Readers should still check
 ``complete`` (``read_output`` refuses an incomplete file unless asked).
 
-XDMF sidecar ``FILE.xmf`` (written after the rename): XDMF 2 with a temporal collection of
-one Polyvertex grid per snapshot; Geometry ``XY``/``XYZ`` and attributes ``velocity``
-(Vector), ``density``, ``pressure`` (Scalars) reference hyperslabs of the time-major datasets
-above, ``kind`` and ``mass`` the whole per-particle datasets. Open ``FILE.xmf`` in ParaView
-(Xdmf reader); the sidecar holds no data, only references into ``FILE.h5`` by relative name.
+XDMF sidecars (written after the rename; XDMF 3, read by ParaView's Xdmf3 and XDMF readers
+and by ``meshio.xdmf.TimeSeriesReader``): ``FILE.xmf`` a temporal collection of Polyvertex
+grids over the N particles, one per snapshot, geometry ``XY``/``XYZ``, node attributes
+``position``, ``velocity``, ``density``, ``pressure``, ``kind``, ``mass``; colloid scenes
+also ``FILE.colloids.xmf``, one point per colloid with ``position``, ``velocity``,
+``orientation`` (the body's x axis), ``spin``, ``force``, ``torque``, ``moment`` (magnetic
+colloids) and ``radius``, the vectors with 3 components (for glyphs). Their data items are
+the per-snapshot datasets of ``/xdmf`` (``write_xdmf_views``: views of the time-major rows,
+written when the file is finalised), referenced by the relative file name. ``position``
+repeats the geometry for readers that take the geometry of the first snapshot only (meshio).
 
 Checkpoints: ``jaxsph.checkpoint``.
 """
@@ -108,6 +119,62 @@ COLLOID_FIELDS = {  # name -> (3D units, description); 2D units in _colloid_unit
     "t_hydro": ("N m", "hydrodynamic torque on each colloid (2D: per unit length)"),
 }
 _COLLOID_UNITS_2D = {"orient": "rad", "force": "N/m", "torque": "N", "f_hydro": "N/m", "t_hydro": "N"}
+
+# /setup/<group>/<leaf> -> (3D units, 2D units, description); 2D quantities are per unit length
+SETUP_UNITS = {
+    "bodies/member_of": ("1", "1", "colloid index of each member particle"),
+    "bodies/offsets": ("m", "m", "member offsets from the centre, body frame"),
+    "bodies/mass": ("kg", "kg/m", "colloid masses"),
+    "bodies/inertia": ("kg m^2", "kg m", "moments of inertia"),
+    "bodies/radius": ("m", "m", "colloid radii"),
+    "bodies/moment_body": ("A m^2", "A m", "magnetic moments, body frame"),
+    "bodies/free_trans": ("1", "1", "1 free translation, 0 prescribed"),
+    "bodies/free_rot": ("1", "1", "1 free rotation, 0 prescribed"),
+    "bodies/volume": ("m^3", "m^2", "member volume (2D: area)"),
+    "external/b0": ("T", "T", "AC field amplitude"),
+    "external/freq": ("Hz", "Hz", "AC field frequency"),
+    "external/axis": ("1", "1", "AC field direction (unit vector)"),
+    "external/steric": ("1", "1", "steric repulsion: 1 on, 0 off"),
+    "external/kappa": ("N/m", "N/m^2", "harmonic confinement stiffness (0: off)"),
+    "external/centre": ("m", "m", "confinement centre"),
+    "external/force": ("N", "N/m", "constant extra force on every colloid"),
+    "external/period": ("m", "m", "periodic box lengths of the colloid pair terms (0: open)"),
+    "external/wall.z": ("m", "m", "contact wall plane"),
+    "external/wall.f_contact": ("N", "N/m", "contact force at touching"),
+    "external/wall.h_res": ("m", "m", "film thickness the SPH resolves"),
+    "external/wall.lubrication": ("1", "1", "lubrication film: 1 on, 0 off"),
+    "external/wall.stokes": ("1", "1", "1 'stokes' lubrication model, 0 'film'"),
+    "external/wall.friction": ("1", "1", "contact friction coefficient zeta"),
+    "external/wall.friction_height": ("m", "m", "height where the friction's load factor is 1"),
+    "external/wall.friction_load_max": ("1", "1", "largest friction load factor"),
+    "external/wall.z_top": ("m", "m", "lid plane above the wall"),
+}
+
+# the unit systems of an output file (root attribute ``unit_system``): the fluid scenes are in
+# SI; the rigid-colloid scenes (jaxsph.scenes.colloid_cases, roller_cases) are nondimensional
+UNIT_SYSTEMS = {
+    "SI": "SI units",
+    "scene": ("nondimensional scene units: L, T, M, B are the scene's units of length, time, mass "
+              "and magnetic field (its documentation states them, e.g. colloid radius, fluid density "
+              "and kinematic viscosity = 1)"),
+}
+# SI unit -> the same quantity in scene units
+_SCENE_UNITS = {
+    "1": "1", "rad": "rad", "s": "T", "Hz": "1/T", "m": "L", "m^2": "L^2", "m^3": "L^3", "m/s": "L/T",
+    "m/s^2": "L/T^2", "m^2/s": "L^2/T", "rad/s": "rad/T", "kg": "M", "kg/m": "M/L", "kg/m^3": "M/L^3",
+    "kg m": "M L", "kg m^2": "M L^2", "Pa": "M/(L T^2)", "N": "M L/T^2", "N/m": "M/T^2",
+    "N/m^2": "M/(L T^2)", "N m": "M L^2/T^2", "T": "B", "A m": "M L/(T^2 B)", "A m^2": "M L^2/(T^2 B)",
+}
+
+
+def unit_system_of(state) -> str:
+    """The unit system of a run's output: "scene" for a rigid-colloid scene, else "SI"."""
+    return "scene" if colloid_state(state) is not None else "SI"
+
+
+def unit_label(si: str, unit_system: str) -> str:
+    """The ``units`` attribute of a quantity whose SI unit is ``si``, in ``unit_system``."""
+    return si if unit_system == "SI" else _SCENE_UNITS[si]
 
 
 def _colloid_units(name: str, units: str, dim: int) -> str:
@@ -175,8 +242,9 @@ def _leaves_with_names(tree) -> list[tuple[str, object]]:
     return [(jax.tree_util.keystr(path).lstrip(".") or "value", leaf) for path, leaf in flat]
 
 
-def _set_units(ds, units: str, description: str) -> None:
-    ds.attrs["units"] = units
+def _set_units(ds, units: str, description: str, unit_system: str = "SI") -> None:
+    """The ``units`` (``units``: SI, written in ``unit_system``) and ``description`` attributes."""
+    ds.attrs["units"] = unit_label(units, unit_system)
     ds.attrs["description"] = description
 
 
@@ -201,10 +269,10 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _write_params(group, params) -> None:
+def _write_params(group, params, unit_system: str = "SI") -> None:
     for name, leaf in _leaves_with_names(params):
         ds = group.create_dataset(name, data=_np(leaf))
-        _set_units(ds, *PARAM_UNITS.get(name, ("", name)))
+        _set_units(ds, *PARAM_UNITS[name], unit_system)
 
 
 def _utc_now() -> str:
@@ -257,6 +325,7 @@ class OutputWriter:
         n, dim = P.r.shape
         fdtype = _np(P.r).dtype
         T = int(n_snapshots)
+        us = unit_system_of(state)
         tmp = paths.partial
         if tmp.exists():
             tmp.unlink()
@@ -281,33 +350,36 @@ class OutputWriter:
             a["n_fluid"] = int(static.n_fluid)
             a["n_wall"] = int(static.n_wall)
             a["n_colloid"] = int(static.n_colloid)
+            a["unit_system"] = us
             a["status"] = "running"
             a["complete"] = False
             _set_units(f.create_dataset("time", data=np.full(T, np.nan), maxshape=(None,)),
-                       "s", "simulated time of each snapshot")
+                       "s", "simulated time of each snapshot", us)
             _set_units(f.create_dataset("step", data=np.full(T, -1, np.int64), maxshape=(None,)),
                        "1", "step counter of each snapshot (-1: not written yet)")
             for name, (units, desc) in SNAPSHOT_FIELDS.items():
                 shape = (n, dim) if name in ("r", "v") else (n,)
                 ds = f.create_dataset(name, shape=(T, *shape), maxshape=(None, *shape),
                                       dtype=fdtype, chunks=(1, *shape), dcpl=dcpl)
-                _set_units(ds, units, desc)
+                _set_units(ds, units, desc, us)
             kind = f.create_dataset("kind", data=_np(P.kind).astype(np.int32))
             _set_units(kind, "1", "particle kind: " + KIND_LEGEND)
             kind.attrs["legend"] = KIND_LEGEND
-            _set_units(f.create_dataset("mass", data=_np(P.mass)), "kg", "particle masses")
-            _write_params(f.create_group("params"), params)
+            _set_units(f.create_dataset("mass", data=_np(P.mass)), "kg" if dim == 3 else "kg/m",
+                       "particle masses (2D: per unit length)", us)
+            _write_params(f.create_group("params"), params, us)
             if col is not None:
                 g = f.create_group("colloids")
                 for name, (units, desc) in COLLOID_FIELDS.items():
                     shape = _np(getattr(col, name)).shape
                     ds = g.create_dataset(name, shape=(T, *shape), maxshape=(None, *shape), dtype=fdtype,
                                           chunks=(1, *shape), dcpl=dcpl)
-                    _set_units(ds, _colloid_units(name, units, dim), desc)
+                    _set_units(ds, _colloid_units(name, units, dim), desc, us)
             for group, tree in (setup or {}).items():
                 sg = f.require_group("setup").create_group(group)
                 for name, leaf in _leaves_with_names(tree):
-                    sg.create_dataset(name, data=_np(leaf))
+                    u3, u2, desc = SETUP_UNITS[f"{group}/{name}"]
+                    _set_units(sg.create_dataset(name, data=_np(leaf)), u3 if dim == 3 else u2, desc, us)
         return cls(paths, run_id=run_id, next_row=0)
 
     @classmethod
@@ -385,12 +457,13 @@ def finalize_partial(paths: OutputPaths) -> Path:
         if k != f["step"].shape[0]:  # fewer snapshots than planned: drop the unused rows
             for name in _time_major(f):
                 f[name].resize(k, axis=0)
+        write_xdmf_views(f)
         f.attrs["status"] = "complete"
         f.attrs["complete"] = True
         f.attrs["finished"] = _utc_now()
     _fsync(paths.partial)
-    if paths.xdmf.exists():  # a sidecar of an older output would point at the new file
-        paths.xdmf.unlink()
+    for old in (paths.xdmf, colloid_xdmf_path(paths.xdmf)):  # sidecars of an older output
+        old.unlink(missing_ok=True)
     os.replace(paths.partial, paths.final)
     _fsync_dir(paths.final.parent)
     write_xdmf(paths.final, paths.xdmf)
@@ -447,6 +520,103 @@ def read_output(path, *, allow_incomplete: bool = False) -> dict:
 
 # --------------------------------------------------------------------------- XDMF
 
+XDMF_GROUP = "xdmf"
+
+# the colloid grid's node attributes: name -> description (3-component vectors, for glyphs)
+COLLOID_XDMF = {
+    "velocity": "centre velocity (/colloids/V)",
+    "orientation": "the body's x axis in the lab frame (unit vector; 2D: (cos, sin, 0) of the angle)",
+    "spin": "angular velocity (/colloids/omega; 2D: (0, 0, omega))",
+    "force": "total force (/colloids/force)",
+    "torque": "total torque (/colloids/torque; 2D: (0, 0, torque))",
+    "moment": "magnetic moment in the lab frame (only for magnetic colloids)",
+}
+
+
+def _vec3(a: np.ndarray) -> np.ndarray:
+    """(T, nc, 3) from (T, nc, 2) vectors (z = 0 appended), (T, nc, 3) ones, or (T, nc) z components."""
+    if a.ndim == 3:
+        return a if a.shape[-1] == 3 else np.concatenate([a, np.zeros((*a.shape[:-1], 1), a.dtype)], -1)
+    return np.stack([np.zeros_like(a), np.zeros_like(a), a], -1)
+
+
+def rotation(orient: np.ndarray, dim: int) -> np.ndarray:
+    """Rotation matrices (..., D, D) from angles (2D) or unit quaternions (w, x, y, z) (3D): the
+    convention of ``jaxsph.colloids.rigid.rotation``, in numpy (output needs no SPH code)."""
+    if dim == 2:
+        c, s = np.cos(orient), np.sin(orient)
+        return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    w, x, y, z = np.moveaxis(orient, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def colloid_vectors(col: dict, moment_body=None) -> dict:
+    """The colloid grid's per-snapshot vectors, each (T, nc, 3) (``COLLOID_XDMF``).
+
+    col: the ``/colloids`` time series (``read_output(...)["colloids"]``); moment_body: the
+    bodies' (nc, dim) moments in the body frame (``/setup/bodies/moment_body``), or None."""
+    dim = col["R"].shape[-1]
+    rot = rotation(col["orient"], dim)  # (T, nc, dim, dim)
+    out = {"velocity": _vec3(col["V"]), "orientation": _vec3(rot[..., :, 0]), "spin": _vec3(col["omega"]),
+           "force": _vec3(col["force"]), "torque": _vec3(col["torque"])}
+    if moment_body is not None and np.any(moment_body):
+        out["moment"] = _vec3(np.einsum("tnij,nj->tni", rot, moment_body.astype(rot.dtype)))
+    return out
+
+
+def _view(group, name: str, source, k: int) -> None:
+    """``group[name]``: row ``k`` of the time-major dataset ``source``, as a virtual dataset.
+
+    No data is copied; the source file is named '.', i.e. the file holding the view, so the
+    view stays valid when the file is renamed or moved."""
+    layout = h5py.VirtualLayout(shape=source.shape[1:], dtype=source.dtype)
+    layout[...] = h5py.VirtualSource(".", source.name, shape=source.shape, dtype=source.dtype)[k]
+    group.create_virtual_dataset(name, layout)
+
+
+def write_xdmf_views(f) -> None:
+    """(Re)write the ``/xdmf`` group of an open, writable output file.
+
+    XDMF readers that cannot select a row of a dataset (meshio reads whole datasets only) get
+    one dataset per snapshot: ``/xdmf/particles/<k>/<r|v|rho|p>`` are virtual views of row k
+    of ``/r``, ``/v``, ``/rho``, ``/p`` (no copy), ``/xdmf/particles/ids`` the vertex list.
+    Colloid scenes add ``/xdmf/colloids/ids`` and ``/xdmf/colloids/<k>/<name>``: the centre
+    (a view of ``/colloids/R``) and the 3-component vectors of ``COLLOID_XDMF`` (computed, so
+    stored: nc x 3 numbers each)."""
+    if XDMF_GROUP in f:
+        del f[XDMF_GROUP]
+    g = f.create_group(XDMF_GROUP)
+    g.attrs["description"] = "per-snapshot datasets for the XDMF sidecars (views of the time-major data)"
+    k_rows, n = f["r"].shape[:2]
+    gp = g.create_group("particles")
+    gp.create_dataset("ids", data=np.arange(n, dtype=np.int32)[:, None])
+    for k in range(k_rows):
+        row = gp.create_group(str(k))
+        for name in SNAPSHOT_FIELDS:
+            _view(row, name, f[name], k)
+    if "colloids" not in f:
+        return
+    col = {name: f["colloids"][name][()] for name in ("R", "V", "orient", "omega", "force", "torque")}
+    mb = f["setup/bodies/moment_body"][()] if "setup/bodies/moment_body" in f else None
+    vectors = colloid_vectors(col, mb)
+    unit_system = f.attrs.get("unit_system", "SI")
+    dim = col["R"].shape[-1]
+    vec_units = {"velocity": "m/s", "orientation": "1", "spin": "rad/s",
+                 "force": _colloid_units("force", "N", dim), "torque": _colloid_units("torque", "N m", dim),
+                 "moment": "A m^2" if dim == 3 else "A m"}
+    gc = g.create_group("colloids")
+    gc.create_dataset("ids", data=np.arange(col["R"].shape[1], dtype=np.int32)[:, None])
+    for k in range(k_rows):
+        row = gc.create_group(str(k))
+        _view(row, "R", f["colloids/R"], k)
+        for name, v in vectors.items():
+            _set_units(row.create_dataset(name, data=v[k]), unit_label(vec_units[name], unit_system),
+                       COLLOID_XDMF[name])
+
 
 def _number_type(dtype: np.dtype) -> tuple[str, str]:
     dtype = np.dtype(dtype)
@@ -457,62 +627,93 @@ def _number_type(dtype: np.dtype) -> tuple[str, str]:
     raise ValueError(f"no XDMF number type for {dtype}")  # pragma: no cover
 
 
-def _data_item(parent, h5name: str, dataset: str, shape, dtype) -> ET.Element:
-    nt, prec = _number_type(dtype)
-    item = ET.SubElement(parent, "DataItem", Dimensions=" ".join(map(str, shape)), NumberType=nt,
-                         Precision=prec, Format="HDF")
-    item.text = f"{h5name}:/{dataset}"
+def _data_item(parent, h5name: str, ds) -> ET.Element:
+    nt, prec = _number_type(ds.dtype)
+    item = ET.SubElement(parent, "DataItem", DataType=nt, Precision=prec,
+                         Dimensions=" ".join(map(str, ds.shape)), Format="HDF")
+    item.text = f"{h5name}:{ds.name}"
     return item
 
 
-def _slab(parent, h5name: str, dataset: str, k: int, full_shape, dtype) -> ET.Element:
-    """Snapshot ``k`` of a time-major dataset as an XDMF HyperSlab."""
-    rest = tuple(full_shape[1:])
-    rank = len(full_shape)
-    slab = ET.SubElement(parent, "DataItem", ItemType="HyperSlab",
-                         Dimensions=" ".join(map(str, rest)), Type="HyperSlab")
-    sel = ET.SubElement(slab, "DataItem", Dimensions=f"3 {rank}", Format="XML")
-    start = [k] + [0] * (rank - 1)
-    stride = [1] * rank
-    count = [1, *rest]
-    sel.text = " ".join(map(str, start + stride + count))
-    _data_item(slab, h5name, dataset, full_shape, dtype)
-    return slab
+def _attribute(grid, h5name: str, name: str, ds) -> None:
+    kind = "Scalar" if ds.ndim == 1 else "Vector"
+    _data_item(ET.SubElement(grid, "Attribute", Name=name, AttributeType=kind, Center="Node"), h5name, ds)
 
 
-def write_xdmf(h5path, xmf_path=None) -> Path:
-    """Write the ParaView sidecar for an output file (atomically); returns its path."""
+def _series(name: str, h5name: str, time, ids, rows, attributes, units: str) -> str:
+    """XDMF 3 text: a temporal collection of Polyvertex grids, one per snapshot.
+
+    rows[k]: the group of snapshot k; attributes: [(XDMF name, dataset name in the row group,
+    or a dataset of its own for a per-particle constant)]; the geometry is the row's first."""
+    root = ET.Element("Xdmf", Version="3.0")
+    domain = ET.SubElement(root, "Domain")
+    ET.SubElement(domain, "Information", Name="units", Value=units)
+    series = ET.SubElement(domain, "Grid", Name=name, GridType="Collection", CollectionType="Temporal")
+    n = ids.shape[0]
+    for k, t in enumerate(time):
+        grid = ET.SubElement(series, "Grid", Name=f"{name}_{k}", GridType="Uniform")
+        ET.SubElement(grid, "Time", Value=repr(float(t)))
+        topo = ET.SubElement(grid, "Topology", TopologyType="Polyvertex", NumberOfElements=str(n),
+                             NodesPerElement="1")
+        _data_item(topo, h5name, ids)
+        geometry, *rest = attributes
+        r = rows[k][geometry[1]]
+        _data_item(ET.SubElement(grid, "Geometry", GeometryType="XY" if r.shape[1] == 2 else "XYZ"), h5name, r)
+        for attr_name, source in attributes:
+            _attribute(grid, h5name, attr_name, rows[k][source] if isinstance(source, str) else source)
+    ET.indent(root)
+    return '<?xml version="1.0" ?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def colloid_xdmf_path(xmf_path) -> Path:
+    """The colloid sidecar beside the particle sidecar ``FILE.xmf``: ``FILE.colloids.xmf``."""
+    xmf_path = Path(xmf_path)
+    return xmf_path.with_name(xmf_path.stem + ".colloids.xmf")
+
+
+def write_xdmf(h5path, xmf_path=None) -> list:
+    """Write the XDMF 3 sidecars of a complete output file (atomically); returns their paths.
+
+    ``FILE.xmf``: the particles; colloid scenes also ``FILE.colloids.xmf``: one point per
+    colloid. Both reference ``FILE.h5`` by relative name, datasets of its ``/xdmf`` group,
+    which an output file from before that group is given here (opened for writing once)."""
     h5path = Path(h5path)
     xmf_path = Path(xmf_path) if xmf_path else h5path.with_suffix(".xmf")
-    # the sidecar sits next to the data, so the reference is the bare file name
-    h5name = os.path.relpath(h5path, xmf_path.parent)
+    h5name = os.path.relpath(h5path, xmf_path.parent)  # the sidecar sits next to the data
+    with h5py.File(h5path, "r") as f:
+        has_views = XDMF_GROUP in f
+    if not has_views:
+        with h5py.File(h5path, "r+") as f:
+            write_xdmf_views(f)
+    written = []
     with h5py.File(h5path, "r") as f:
         time = f["time"][()]
-        shapes = {k: f[k].shape for k in (*SNAPSHOT_FIELDS, "kind", "mass")}
-        dtypes = {k: f[k].dtype for k in (*SNAPSHOT_FIELDS, "kind", "mass")}
-        dim = int(f.attrs["dim"])
-        n = int(f.attrs["n_particles"])
-    root = ET.Element("Xdmf", Version="2.0")
-    domain = ET.SubElement(root, "Domain")
-    series = ET.SubElement(domain, "Grid", Name="particles", GridType="Collection",
-                           CollectionType="Temporal")
-    for k, t in enumerate(time):
-        grid = ET.SubElement(series, "Grid", Name=f"snapshot_{k}", GridType="Uniform")
-        ET.SubElement(grid, "Time", Value=repr(float(t)))
-        ET.SubElement(grid, "Topology", TopologyType="Polyvertex", NumberOfElements=str(n),
-                      NodesPerElement="1")
-        geo = ET.SubElement(grid, "Geometry", GeometryType="XY" if dim == 2 else "XYZ")
-        _slab(geo, h5name, "r", k, shapes["r"], dtypes["r"])
-        for name, ds, atype in (("velocity", "v", "Vector"), ("density", "rho", "Scalar"),
-                                ("pressure", "p", "Scalar")):
-            attr = ET.SubElement(grid, "Attribute", Name=name, AttributeType=atype, Center="Node")
-            _slab(attr, h5name, ds, k, shapes[ds], dtypes[ds])
-        for name in ("kind", "mass"):
-            attr = ET.SubElement(grid, "Attribute", Name=name, AttributeType="Scalar", Center="Node")
-            _data_item(attr, h5name, name, shapes[name], dtypes[name])
-    ET.indent(root)
-    text = '<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n' + ET.tostring(root, encoding="unicode") + "\n"
-    tmp = xmf_path.with_name(xmf_path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, xmf_path)
-    return xmf_path
+        system = f.attrs.get("unit_system", "SI")
+        u = lambda name: f[name].attrs["units"]
+        g = f[XDMF_GROUP]
+        rows = [g["particles"][str(k)] for k in range(time.size)]
+        attrs = [("position", "r"), ("velocity", "v"), ("density", "rho"), ("pressure", "p"),
+                 ("kind", f["kind"]), ("mass", f["mass"])]
+        units = (f"{UNIT_SYSTEMS[system]}; time {u('time')}, position {u('r')}, velocity {u('v')}, "
+                 f"density {u('rho')}, pressure {u('p')}, kind 0 fluid 1 wall 2 colloid, mass {u('mass')}")
+        _write_text(xmf_path, _series("particles", h5name, time, g["particles/ids"], rows, attrs, units))
+        written.append(xmf_path)
+        if "colloids" in g:
+            rows = [g["colloids"][str(k)] for k in range(time.size)]
+            names = [n for n in COLLOID_XDMF if n in rows[0]]
+            attrs = [("position", "R"), *((n, n) for n in names)]
+            if "setup/bodies/radius" in f:
+                attrs.append(("radius", f["setup/bodies/radius"]))
+            units = (f"{UNIT_SYSTEMS[system]}; time {u('time')}, position {u('colloids/R')}, "
+                     + ", ".join(f"{n} {rows[0][n].attrs['units']}" for n in names)
+                     + (f", radius {u('setup/bodies/radius')}" if "setup/bodies/radius" in f else ""))
+            path = colloid_xdmf_path(xmf_path)
+            _write_text(path, _series("colloids", h5name, time, g["colloids/ids"], rows, attrs, units))
+            written.append(path)
+    return written

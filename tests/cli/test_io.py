@@ -30,7 +30,21 @@ checkpoint_every = 20
 """
 
 UNITS = {"time": "s", "step": "1", "r": "m", "v": "m/s", "rho": "kg/m^3", "p": "Pa", "kind": "1",
-         "mass": "kg"}
+         "mass": "kg/m"}  # a 2D scene: mass per unit length
+
+# a small 2D colloid scene (nondimensional): 30 steps, snapshots at steps 0, 10, 20, 30
+SED = """
+[scene]
+name = "sedimentation"
+n_radius = 3
+box_ratio = 6.0
+[time]
+t_end = 0.3
+dt = 0.01
+[output]
+snapshot_every = 10
+checkpoint_every = 20
+"""
 
 
 def run_cli(argv):
@@ -47,6 +61,15 @@ def finished_run(tmp_path_factory):
     return d
 
 
+@pytest.fixture(scope="module")
+def colloid_run(tmp_path_factory):
+    """One small complete run of a scene with one free colloid."""
+    d = tmp_path_factory.mktemp("colloid_run")
+    (d / "sed.toml").write_text(SED)
+    assert run_cli(["run", str(d / "sed.toml"), "--out", str(d / "sed.h5")]) == 0
+    return d / "sed.h5"
+
+
 def test_schema_and_units(finished_run):
     path = finished_run / "out.h5"
     assert path.exists() and not (finished_run / "out.h5.partial").exists()
@@ -55,6 +78,7 @@ def test_schema_and_units(finished_run):
         a = f.attrs
         assert a["format"] == jio.FORMAT and a["format_version"] == jio.FORMAT_VERSION
         assert bool(a["complete"]) and a["status"] == "complete"
+        assert a["unit_system"] == "SI"
         T, N, dim = f["r"].shape
         assert (T, dim) == (4, 2) and N == a["n_particles"] == 144
         assert f["v"].shape == (T, N, dim) and f["rho"].shape == f["p"].shape == (T, N)
@@ -88,39 +112,171 @@ def test_read_output_round_trip(finished_run):
     assert np.all(d["kind"] == 0)
 
 
-def test_xdmf_is_well_formed_and_references_datasets(finished_run):
+def test_xdmf_is_xdmf3_and_references_datasets(finished_run):
     xmf = finished_run / "out.xmf"
     root = ET.parse(xmf).getroot()
-    assert root.tag == "Xdmf"
+    assert root.tag == "Xdmf" and root.get("Version") == "3.0"
     series = root.find("Domain/Grid")
     assert series.get("GridType") == "Collection" and series.get("CollectionType") == "Temporal"
+    assert "velocity m/s" in root.find("Domain/Information").get("Value")
     grids = series.findall("Grid")
     with h5py.File(finished_run / "out.h5", "r") as f:
         times = f["time"][()]
-        assert len(grids) == len(times)
+        assert len(grids) == len(times) == 4
         for k, grid in enumerate(grids):
-            assert float(grid.find("Time").get("Value")) == pytest.approx(times[k])
+            assert float(grid.find("Time").get("Value")) == times[k]
             topo = grid.find("Topology")
             assert topo.get("TopologyType") == "Polyvertex"
             assert int(topo.get("NumberOfElements")) == f["r"].shape[1]
             assert grid.find("Geometry").get("GeometryType") == "XY"
-            names = {a.get("Name") for a in grid.findall("Attribute")}
-            assert {"velocity", "density", "pressure"} <= names
-            for item in grid.iter("DataItem"):
-                if item.get("Format") != "HDF":
-                    continue
+            names = [a.get("Name") for a in grid.findall("Attribute")]
+            assert names == ["position", "velocity", "density", "pressure", "kind", "mass"]
+            for item in grid.iter("DataItem"):  # whole datasets only: no hyperslabs
+                assert item.get("Format") == "HDF"
                 fname, dset = item.text.strip().split(":")
                 assert (xmf.parent / fname).exists()
-                shape = tuple(int(s) for s in item.get("Dimensions").split())
-                assert f[dset].shape == shape, dset
-            for slab in grid.iter("DataItem"):
-                if slab.get("ItemType") != "HyperSlab":
-                    continue
-                sel, data = slab.findall("DataItem")
-                rank = len(data.get("Dimensions").split())
-                start, stride, count = np.array(sel.text.split(), int).reshape(3, rank)
-                assert start[0] == k and count[0] == 1 and np.all(stride == 1)
-                assert tuple(count[1:]) == tuple(int(s) for s in slab.get("Dimensions").split())
+                assert f[dset].shape == tuple(int(s) for s in item.get("Dimensions").split()), dset
+            geometry = grid.find("Geometry/DataItem").text.split(":")[1]
+            np.testing.assert_array_equal(f[geometry][()], f["r"][k])
+
+
+def _meshio_series(path):
+    """meshio's reading of an XDMF time series: (points, cells, [(t, point_data)])."""
+    meshio = pytest.importorskip("meshio")
+    with meshio.xdmf.TimeSeriesReader(path) as reader:
+        points, cells = reader.read_points_cells()
+        steps = [reader.read_data(k)[:2] for k in range(reader.num_steps)]
+    return points, cells, steps
+
+
+def test_meshio_reads_the_particle_series_exactly(finished_run):
+    d = jio.read_output(finished_run / "out.h5")
+    points, cells, steps = _meshio_series(finished_run / "out.xmf")
+    np.testing.assert_array_equal(points, d["r"][0])  # meshio's geometry: the first snapshot's
+    assert cells[0].type == "vertex" and len(cells[0]) == d["r"].shape[1]
+    assert len(steps) == 4
+    for k, (t, pdata) in enumerate(steps):
+        assert t == d["time"][k]
+        for name, ref in (("position", d["r"][k]), ("velocity", d["v"][k]), ("density", d["rho"][k]),
+                          ("pressure", d["p"][k]), ("kind", d["kind"]), ("mass", d["mass"])):
+            np.testing.assert_array_equal(pdata[name], ref, err_msg=name)
+            assert pdata[name].dtype == ref.dtype, name
+    assert not np.array_equal(steps[0][1]["position"], steps[-1][1]["position"])  # the particles moved
+
+
+def test_colloid_grid_in_scene_units(colloid_run):
+    """The colloid sidecar (meshio) holds each colloid's state; a nondimensional scene says so."""
+    d = jio.read_output(colloid_run)
+    col = d["colloids"]
+    points, cells, steps = _meshio_series(colloid_run.with_name("sed.colloids.xmf"))
+    assert cells[0].type == "vertex" and len(cells[0]) == 1
+    assert len(steps) == 4
+    for k, (t, pdata) in enumerate(steps):
+        assert t == d["time"][k]
+        np.testing.assert_array_equal(pdata["position"], col["R"][k])
+        theta, omega = col["orient"][k], col["omega"][k]  # 2D: angle and z spin
+        np.testing.assert_allclose(pdata["orientation"], np.stack([np.cos(theta), np.sin(theta), 0 * theta], -1),
+                                   rtol=0, atol=1e-7)
+        np.testing.assert_array_equal(pdata["spin"], np.stack([0 * omega, 0 * omega, omega], -1))
+        np.testing.assert_array_equal(pdata["velocity"][:, :2], col["V"][k])
+        np.testing.assert_array_equal(pdata["force"][:, :2], col["force"][k])
+        assert np.all(pdata["velocity"][:, 2] == 0) and np.all(pdata["force"][:, 2] == 0)
+        np.testing.assert_array_equal(pdata["torque"][:, 2], col["torque"][k])
+        np.testing.assert_array_equal(pdata["radius"], [1.0])  # the scene's radius is its length unit
+    assert col["V"][-1, 0, 1] < 0  # it sinks: the series is not constant
+    with h5py.File(colloid_run) as f:
+        assert f.attrs["unit_system"] == "scene"
+        expect = {"time": "T", "r": "L", "v": "L/T", "rho": "M/L^3", "p": "M/(L T^2)", "mass": "M/L",
+                  "colloids/R": "L", "colloids/omega": "rad/T", "colloids/force": "M/T^2",
+                  "colloids/torque": "M L/T^2", "params/nu": "L^2/T", "setup/bodies/inertia": "M L",
+                  "setup/external/b0": "B", "xdmf/colloids/3/spin": "rad/T"}
+        for name, units in expect.items():
+            assert f[name].attrs["units"] == units, name
+        for group in ("setup/bodies", "setup/external", "params", "colloids"):
+            for name, ds in f[group].items():
+                assert ds.attrs["units"] and ds.attrs["description"], f"{group}/{name}"
+    info = ET.parse(colloid_run.with_name("sed.colloids.xmf")).getroot().find("Domain/Information")
+    assert info.get("Value").startswith("nondimensional scene units") and "spin rad/T" in info.get("Value")
+
+
+def test_orientation_and_moment_vectors_3d():
+    """Body x axis and lab-frame moment from quaternions, against rotations done by hand."""
+    c = np.sqrt(0.5)
+    orient = np.array([[[1, 0, 0, 0], [c, 0, 0, c], [c, c, 0, 0]]], float)  # none, 90 deg about z, about x
+    col = {"R": np.zeros((1, 3, 3)), "V": np.zeros((1, 3, 3)), "orient": orient,
+           "omega": np.array([[[0, 0, 1.0], [1, 2, 3], [0, 0, 0]]]), "force": np.zeros((1, 3, 3)),
+           "torque": np.zeros((1, 3, 3))}
+    vec = jio.colloid_vectors(col, moment_body=np.array([[0, 0, 2.0]] * 3))
+    np.testing.assert_allclose(vec["orientation"][0], [[1, 0, 0], [0, 1, 0], [1, 0, 0]], atol=1e-15)
+    np.testing.assert_allclose(vec["moment"][0], [[0, 0, 2], [0, 0, 2], [0, -2, 0]], atol=1e-15)
+    np.testing.assert_array_equal(vec["spin"], col["omega"])
+    assert "moment" not in jio.colloid_vectors(col, moment_body=np.zeros((3, 3)))
+
+
+def test_rotation_matches_the_rigid_body_code():
+    from jaxsph.colloids import rigid
+
+    q = np.random.default_rng(1).normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    np.testing.assert_allclose(jio.rotation(q, 3), np.asarray(rigid.rotation(q.astype(np.float32), 3)), atol=1e-6)
+    theta = np.linspace(-3, 3, 5)
+    np.testing.assert_allclose(jio.rotation(theta, 2), np.asarray(rigid.rotation(theta.astype(np.float32), 2)),
+                               atol=1e-6)
+
+
+def test_write_xdmf_gives_an_older_file_its_views(colloid_run, tmp_path):
+    """An output written before the /xdmf group existed gets it when its sidecars are rewritten."""
+    import shutil
+
+    old = tmp_path / "old.h5"
+    shutil.copy(colloid_run, old)
+    with h5py.File(old, "r+") as f:
+        del f["xdmf"]
+    written = jio.write_xdmf(old)
+    assert written == [tmp_path / "old.xmf", tmp_path / "old.colloids.xmf"]
+    _, _, steps = _meshio_series(tmp_path / "old.xmf")
+    np.testing.assert_array_equal(steps[-1][1]["velocity"], jio.read_output(old)["v"][-1])
+
+
+PVPYTHON_READ = """
+import json, sys
+from paraview import simple, servermanager
+from vtk.numpy_interface import dataset_adapter as dsa
+out = {}
+for path in sys.argv[1:]:
+    reader = simple.Xdmf3ReaderS(FileName=[path])
+    reader.UpdatePipelineInformation()
+    times = list(reader.TimestepValues)
+    reader.UpdatePipeline(times[-1])
+    data = dsa.WrapDataObject(servermanager.Fetch(reader))
+    out[path] = {"times": times, "points": data.Points.tolist(),
+                 "arrays": {k: data.PointData[k].tolist() for k in data.PointData.keys()}}
+print("JSON" + json.dumps(out))
+"""
+
+
+def test_paraview_xdmf3_reader_reads_the_sidecars(colloid_run):
+    """ParaView's Xdmf3 reader (run by pvpython; skipped where ParaView is not installed)."""
+    import shutil
+    import subprocess
+
+    pvpython = shutil.which("pvpython")
+    if pvpython is None:
+        pytest.skip("ParaView's pvpython is not installed")
+    paths = [str(colloid_run.with_suffix(".xmf").resolve()), str(colloid_run.with_name("sed.colloids.xmf").resolve())]
+    proc = subprocess.run([pvpython, "-c", PVPYTHON_READ, *paths], capture_output=True, text=True, timeout=300)
+    line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("JSON")), None)
+    assert line is not None, proc.stderr[-2000:]
+    got = json.loads(line[4:])
+    d = jio.read_output(colloid_run)
+    particles, colloids = got[paths[0]], got[paths[1]]
+    np.testing.assert_array_equal(np.float32(particles["times"]), np.float32(d["time"]))
+    np.testing.assert_array_equal(np.float32(particles["points"])[:, :2], d["r"][-1])
+    np.testing.assert_array_equal(np.float32(particles["arrays"]["velocity"]), d["v"][-1])
+    np.testing.assert_array_equal(np.float32(particles["arrays"]["pressure"]), d["p"][-1])
+    np.testing.assert_array_equal(np.float32(colloids["points"])[:, :2], d["colloids"]["R"][-1])
+    np.testing.assert_array_equal(np.float32(colloids["arrays"]["spin"])[:, 2], d["colloids"]["omega"][-1])
+    assert set(colloids["arrays"]) >= {"velocity", "orientation", "spin", "force", "torque", "radius"}
 
 
 def test_refuses_to_overwrite_complete_output(finished_run, capsys):

@@ -58,7 +58,8 @@ def test_colloid_scene_run_writes_colloid_series(tmp_path, capsys):
     # the body sinks: its buoyant weight points along -y (sedimentation's gravity axis)
     assert col["V"][-1, 0, 1] < 0 and col["R"][-1, 0, 1] < col["R"][0, 0, 1]
     with __import__("h5py").File(tmp_path / "sed.h5") as f:
-        assert f["colloids/R"].attrs["units"] == "m" and f["colloids/omega"].attrs["units"] == "rad/s"
+        # a nondimensional scene: units in its own length and time units L, T
+        assert f["colloids/R"].attrs["units"] == "L" and f["colloids/omega"].attrs["units"] == "rad/T"
 
 
 def test_colloid_run_resumes_bit_for_bit(tmp_path, monkeypatch, capsys):
