@@ -7,13 +7,21 @@ The full ``SimState`` (every leaf, under ``/state/<path>``, e.g. ``/state/partic
 ``config_toml``/``config_json``/``static_json``, ``dt``, ``n_steps``, ``step``,
 ``n_snapshots`` (snapshots the output held when the checkpoint was taken), ``run_id``,
 ``extra_json`` (driver bookkeeping: the neighbour-list capacity the run had grown to).
-It is written to ``FILE.ckpt.h5.tmp``, fsynced and moved over the old checkpoint with
-``os.replace``: a process killed mid-write leaves the previous checkpoint intact.
+Every dataset carries ``sha256``, the SHA-256 of its array's bytes (with dtype and shape),
+and the file's ``sha256`` attribute covers the bookkeeping attributes above; both are checked
+when the checkpoint is read, so damaged bytes (not only a truncated file) are detected.
+
+A new checkpoint is written to ``FILE.ckpt.h5.tmp``, fsynced and read back (checksums
+verified); only then the current one becomes the spare ``FILE.ckpt.h5.prev`` and the new one
+takes its place (``os.replace`` each), so a process killed at any point, or a latest checkpoint
+damaged on disk afterwards, leaves a usable checkpoint: ``read_latest`` falls back to the spare
+and says so.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -27,6 +35,30 @@ from jaxsph.io import (FORMAT_VERSION, _fsync, _fsync_dir, _leaves_with_names, _
                        fluid_state, static_to_json)
 
 CHECKPOINT_FORMAT = "jaxsph.checkpoint"
+
+
+def spare_path(path) -> Path:
+    """The previous checkpoint kept beside ``path`` (``FILE.ckpt.h5.prev``)."""
+    path = Path(path)
+    return path.with_name(path.name + ".prev")
+
+
+def _sha256(arr) -> str:
+    arr = np.ascontiguousarray(arr)
+    return hashlib.sha256(f"{arr.dtype.str}{arr.shape}".encode() + arr.tobytes()).hexdigest()
+
+
+_DIGESTED = ("run_id", "config_json", "static_json", "dt", "n_steps", "step", "n_snapshots", "extra_json")
+
+
+def _attrs_sha256(attrs) -> str:
+    """SHA-256 of the bookkeeping attributes a resume relies on."""
+    return hashlib.sha256(json.dumps([repr(attrs.get(k)) for k in _DIGESTED]).encode()).hexdigest()
+
+
+def _put(group, name, arr):
+    arr = np.asarray(arr)
+    group.create_dataset(name, data=arr).attrs["sha256"] = _sha256(arr)
 
 
 @dataclasses.dataclass
@@ -89,14 +121,50 @@ def write_checkpoint(path, *, state, params, static, config, dt: float, n_steps:
         a["step"] = int(_np(fluid_state(state).step))
         a["n_snapshots"] = int(n_snapshots)
         a["extra_json"] = json.dumps(extra or {}, sort_keys=True)
+        a["sha256"] = _attrs_sha256(a)
         g = f.create_group("state")
         for name, leaf in _leaves_with_names(state):
-            g.create_dataset(name, data=_np(leaf))
-        _write_params(f.create_group("params"), params)
+            _put(g, name, _np(leaf))
+        gp = f.create_group("params")
+        _write_params(gp, params)
+        for name in gp:
+            gp[name].attrs["sha256"] = _sha256(gp[name][()])
     _fsync(tmp)
+    read_checkpoint(tmp)  # verified before it replaces anything
+    if path.exists():
+        os.replace(path, spare_path(path))
     os.replace(tmp, path)
     _fsync_dir(path.parent)
     return path
+
+
+def remove_checkpoints(path) -> None:
+    """Delete the checkpoint, its spare and a leftover temporary file."""
+    path = Path(path)
+    for p in (path, spare_path(path), path.with_name(path.name + ".tmp")):
+        p.unlink(missing_ok=True)
+
+
+def read_latest(path, say=print) -> Checkpoint:
+    """The checkpoint at ``path``, or its spare when ``path`` is missing or damaged (``say`` gets a
+    one-line notice naming the step resumed from; the damaged file is deleted so that the spare
+    stays the spare). InputError when neither is usable."""
+    path = Path(path)
+    spare = spare_path(path)
+    try:
+        return read_checkpoint(path)
+    except InputError as exc:
+        if not spare.exists():
+            raise
+        first = str(exc)
+    try:
+        ck = read_checkpoint(spare)
+    except InputError as exc:
+        raise InputError(f"no usable checkpoint: {first}; the spare: {exc}") from None
+    say(f"{first}; resuming from the previous checkpoint {spare.name} (step {ck.step})")
+    path.unlink(missing_ok=True)
+    os.replace(spare, path)
+    return ck
 
 
 def read_checkpoint(path) -> Checkpoint:
@@ -107,17 +175,39 @@ def read_checkpoint(path) -> Checkpoint:
         raise InputError(f"checkpoint {path} not found") from None
     except OSError as exc:
         raise InputError(f"checkpoint {path} is unreadable ({' '.join(str(exc).split())})") from None
-    with f:
-        a = f.attrs
-        if a.get("format") != CHECKPOINT_FORMAT:
-            raise InputError(f"{path} is not a jaxsph checkpoint (format {a.get('format')!r})")
-        if int(a.get("format_version", -1)) != FORMAT_VERSION:
-            raise InputError(f"{path}: checkpoint format version {a.get('format_version')} is not "
-                             f"supported (expected {FORMAT_VERSION})")
-        return Checkpoint(
-            state_leaves={k: f["state"][k][()] for k in f["state"]},
-            params_leaves={k: f["params"][k][()] for k in f["params"]},
-            config_json=str(a["config_json"]), config_toml=str(a["config_toml"]),
-            static_json=str(a["static_json"]), dt=float(a["dt"]), n_steps=int(a["n_steps"]),
-            step=int(a["step"]), n_snapshots=int(a["n_snapshots"]), run_id=str(a["run_id"]),
-            extra=json.loads(a.get("extra_json", "{}")))
+    try:
+        with f:
+            return _read(f, path)
+    except InputError:
+        raise
+    except Exception as exc:  # damaged bytes surface as OSError, KeyError, ValueError ... from h5py
+        raise InputError(f"checkpoint {path} is damaged ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())[:200]})") from None
+
+
+def _read(f, path) -> Checkpoint:
+    a = f.attrs
+    if a.get("format") != CHECKPOINT_FORMAT:
+        raise InputError(f"{path} is not a jaxsph checkpoint (format {a.get('format')!r})")
+    if int(a.get("format_version", -1)) != FORMAT_VERSION:
+        raise InputError(f"{path}: checkpoint format version {a.get('format_version')} is not "
+                         f"supported (expected {FORMAT_VERSION})")
+    if a.get("sha256") != _attrs_sha256(a):
+        raise InputError(f"checkpoint {path} is damaged (its attributes do not match their checksum)")
+    leaves = {}
+    for group in ("state", "params"):
+        leaves[group] = {}
+        for k in f[group]:
+            ds = f[group][k]
+            arr = ds[()]
+            want = ds.attrs.get("sha256")
+            if want is None or _sha256(arr) != want:
+                raise InputError(f"checkpoint {path} is damaged ({group}/{k}: "
+                                 f"{'no checksum' if want is None else 'checksum mismatch'})")
+            leaves[group][k] = arr
+    return Checkpoint(
+        state_leaves=leaves["state"], params_leaves=leaves["params"],
+        config_json=str(a["config_json"]), config_toml=str(a["config_toml"]),
+        static_json=str(a["static_json"]), dt=float(a["dt"]), n_steps=int(a["n_steps"]),
+        step=int(a["step"]), n_snapshots=int(a["n_snapshots"]), run_id=str(a["run_id"]),
+        extra=json.loads(a.get("extra_json", "{}")))

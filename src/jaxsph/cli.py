@@ -6,8 +6,14 @@ messages with a non-zero exit status (2 for bad input, 3 for an unstable run or 
 NaN/overflow, e.g. a calibration whose loss or gradient became non-finite).
 
 Only the chosen subcommand's module is imported, and jax only once a subcommand is given, so
-``jaxsph --help`` and ``jaxsph --version`` start fast. ``--x64`` may stand before or after the
-subcommand.
+``jaxsph --help`` and ``jaxsph --version`` start fast. The global options ``--x64`` and
+``--quiet`` may stand before or after the subcommand.
+
+Default output locations, one rule for every command: ``--out`` says where; without it a
+command writes ``out/<name>`` in the folder of the file it reads (``run``: ``out/<config
+stem>.h5``; ``calibrate``: ``out/<campaign name>/`` unless the campaign's ``[output] dir``
+says otherwise; ``sweep``: ``out/<config stem>/``), and ``reproduce``, which reads no file,
+writes ``out/<FIGURE>/`` in the current folder.
 """
 
 from __future__ import annotations
@@ -22,6 +28,17 @@ from jaxsph.errors import ConfigError, InputError, UnstableRunError
 
 DESCRIPTION = "Differentiable SPH simulator of magnetic colloidal rollers and spinners, written in JAX."
 X64_HELP = "run in float64 (default float32)"
+QUIET_HELP = "no progress bar and no information lines (results and errors are still printed)"
+EPILOG = "Each command's own options and an example: jaxsph COMMAND --help."
+EXAMPLES = {
+    "run": "jaxsph run examples/taylor_green_2d.toml --out tg.h5 --set time.t_end=0.1",
+    "validate": "jaxsph validate couette --set n=12",
+    "calibrate": "jaxsph calibrate calibrate/rollers_vortex.toml --out fit/",
+    "sweep": "jaxsph sweep calibrate/sweep_rollers.toml --grid f=10,20 --grid H0=25,50",
+    "reproduce": "jaxsph reproduce fig7 --scale small",
+    "piv": "jaxsph piv inspect exp1_*.txt",
+    "export": "jaxsph export run.h5 --to vtu",
+}
 
 SUBCOMMANDS = {
     "run": ("jaxsph.driver", "run a simulation from a TOML config, writing HDF5 output"),
@@ -36,14 +53,17 @@ SUBCOMMANDS = {
 
 def build_parser(command=None) -> argparse.ArgumentParser:
     """The parser; only ``command``'s module is imported (keeps start-up fast and robust)."""
-    parser = argparse.ArgumentParser(prog="jaxsph", description=DESCRIPTION)
+    parser = argparse.ArgumentParser(prog="jaxsph", description=DESCRIPTION, epilog=EPILOG)
     parser.add_argument("--version", action="version", version=f"jaxsph {__version__}")
     parser.add_argument("--x64", action="store_true", help=X64_HELP)
+    parser.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        # also accepted after the subcommand; SUPPRESS keeps a top-level --x64 when it is absent here
+        p = sub.add_parser(name, help=help_text, description=help_text,
+                           epilog=f"example: {EXAMPLES[name]}" if name in EXAMPLES else None)
+        # also accepted after the subcommand; SUPPRESS keeps a top-level flag when it is absent here
         p.add_argument("--x64", action="store_true", default=argparse.SUPPRESS, help=X64_HELP)
+        p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help=QUIET_HELP)
         if name == command:
             importlib.import_module(module).add_arguments(p)
         p.set_defaults(_module=module)

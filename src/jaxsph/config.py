@@ -147,9 +147,10 @@ class RunConfig:
 # --------------------------------------------------------------------------- loading
 
 
-def load_config(path, *, registry=None) -> RunConfig:
-    """Read and validate the TOML run config at ``path``."""
-    raw, _ = S.read_toml(path, "config")
+def load_config(path, *, registry=None, overrides=()) -> RunConfig:
+    """Read and validate the TOML run config at ``path``; ``overrides``: ``--set TABLE.KEY=VALUE``
+    items applied before validation (``schema.apply_overrides``)."""
+    raw, _ = S.read_toml(path, "config", overrides)
     return validate(raw, source=str(path), registry=registry)
 
 

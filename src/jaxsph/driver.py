@@ -55,12 +55,14 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
 from jaxsph import __version__
 from jaxsph import checkpoint as jck
 from jaxsph import io as jio
+from jaxsph import resources
 from jaxsph.config import RunConfig, load_config, run_scenes
 from jaxsph.errors import ConfigError, InputError, UnstableRunError
 
@@ -70,9 +72,16 @@ from jaxsph.errors import ConfigError, InputError, UnstableRunError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="TOML run configuration (see jaxsph.config for the schema)")
-    parser.add_argument("--out", required=True, metavar="FILE.h5",
-                        help="output file; FILE.h5.partial while running, FILE.ckpt.h5 holds the "
-                             "checkpoint, FILE.xmf is the ParaView sidecar")
+    parser.add_argument("--out", default=None, metavar="FILE.h5",
+                        help="output file (default: out/<config name>.h5 beside the config); "
+                             "FILE.h5.partial while running, FILE.ckpt.h5 (and its spare FILE.ckpt.h5.prev) "
+                             "holds the checkpoint, FILE.h5.lock marks the running job, FILE.xmf is the "
+                             "ParaView sidecar")
+    parser.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                        help="override a config key (repeatable; VALUE in TOML syntax, a bare word is a "
+                             "string), e.g. --set scene.n=40 --set time.t_end=0.1")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the resource estimate and the resolved config; run nothing")
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted run from FILE.ckpt.h5")
     parser.add_argument("--force-dt", action="store_true",
@@ -81,24 +90,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "stay off from the checkpoint on, and the output records the step")
     parser.add_argument("--overwrite", action="store_true",
                         help="start afresh even if FILE.h5 or an unfinished FILE.h5.partial exists")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar or information lines")
+
+
+def default_output(config_path) -> Path:
+    """``out/<config stem>.h5`` in the config file's folder (the folder is created when used)."""
+    p = Path(config_path)
+    return p.parent / "out" / (p.stem + ".h5")
 
 
 def main(args) -> int:
-    cfg = load_config(args.config)
-    paths = jio.OutputPaths.for_output(args.out)
-    say = (lambda *a: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    cfg = load_config(args.config, overrides=args.set)
+    quiet = getattr(args, "quiet", False)
+    say = (lambda *a: None) if quiet else (lambda msg: print(msg, flush=True))
     if args.resume and args.overwrite:
         raise ConfigError("--resume and --overwrite exclude each other")
     force_dt = getattr(args, "force_dt", False)
     if force_dt and not args.resume:
         raise ConfigError("--force-dt only goes with --resume; for a new run set time.force_dt = true "
                           "with an explicit time.dt")
-    with _sigterm_as_interrupt():
+    est = resources.estimate_run(cfg)
+    if args.dry_run:
+        for line in est.lines():
+            print(line)
+        print(f"resolved config ({cfg.source}):")
+        print(cfg.to_toml(), end="")
+        resources.check_estimate(est)
+        return 0
+    out = Path(args.out) if args.out is not None else default_output(args.config)
+    if args.out is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    resources.check_output_path(out)
+    resources.check_estimate(est, out.parent)
+    paths = jio.OutputPaths.for_output(out)
+    with resources.OutputLock(paths.final), _sigterm_as_interrupt():
         if args.resume:
-            return _resume(cfg, paths, say=say, quiet=args.quiet, force_dt=force_dt)
+            return _resume(cfg, paths, say=say, quiet=quiet, force_dt=force_dt)
         _check_fresh_start(paths, overwrite=args.overwrite)
-        return _fresh(cfg, paths, say=say, quiet=args.quiet)
+        return _fresh(cfg, paths, say=say, quiet=quiet)
 
 
 _SIGTERM_SEEN = threading.Event()
@@ -258,9 +286,10 @@ def _limits(runner, state) -> dict:
     return time_step_limits(state, runner.params, runner.static)
 
 
-def plan_steps(t_end: float, dt: float) -> tuple[float, int]:
-    """(dt', n) with n = ceil(t_end / dt) steps and dt' = t_end / n <= dt."""
-    n = max(1, math.ceil(t_end / dt * (1.0 - 1e-12)))
+def plan_steps(t_end: float, dt: float, itemsize: int = 4) -> tuple[float, int]:
+    """(dt', n) with n = ceil(t_end / dt) steps and dt' = t_end / n <= dt; ConfigError when n is
+    not finite or too large (``resources.check_steps``)."""
+    n = resources.check_steps(t_end, dt, itemsize=itemsize)
     return t_end / n, n
 
 
@@ -271,7 +300,7 @@ def _check_fresh_start(paths: jio.OutputPaths, *, overwrite: bool) -> None:
         state = "a complete" if jio.is_complete(paths.final) else "an"
         raise ConfigError(f"--out {paths.final}: {state} output file already exists; "
                           "pass --overwrite to replace it")
-    if paths.partial.exists() or paths.checkpoint.exists():
+    if paths.partial.exists() or paths.checkpoint.exists() or jck.spare_path(paths.checkpoint).exists():
         raise ConfigError(f"--out {paths.final}: an unfinished run left {paths.partial.name} / "
                           f"{paths.checkpoint.name}; pass --resume to continue it or --overwrite "
                           "to start again")
@@ -294,6 +323,7 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
     from jaxsph.sph.timestep import choose_dt
 
     scene = _build_scene(cfg)
+    resources.check_scene_range(scene, f"scene {cfg.scene_name}")
     static, params = scene.static, scene.params
     say(_describe_scene(cfg, static, scene.state))
     # The force limit needs the accelerations of the initial state: prime it first. dt is
@@ -306,15 +336,18 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
     dt = choose_dt(limits, cfg.dt, force=cfg.force_dt)
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError(f"time.dt: no finite stability limit for this scene ({limits}); set time.dt")
-    dt_used, n_steps = plan_steps(cfg.t_end, dt)
+    itemsize = np.asarray(params.c0).dtype.itemsize
+    dt_used, n_steps = plan_steps(cfg.t_end, dt, itemsize)
+    n_particles = int(jio.fluid_state(state).particles.r.shape[0])
+    resources.check_output_disk(n_particles, static.dim, itemsize,
+                                jio.n_snapshots_planned(n_steps, cfg.snapshot_every), paths.final.parent)
     sim.dt = dt_used
     if isinstance(sim, _CoupledRun):
         sim.check_limits = not (cfg.force_dt and dt > limits["dt"] * (1 + 1e-9))
     say(_describe_dt(cfg, dt, dt_used, n_steps, limits))
 
     run_id = jio.new_run_id()
-    if paths.checkpoint.exists():  # --overwrite: the old run's checkpoint must not survive
-        paths.checkpoint.unlink()
+    jck.remove_checkpoints(paths.checkpoint)  # --overwrite: the old run's checkpoints must not survive
     writer = jio.OutputWriter.create(paths, config=cfg, static=static, params=params, state=state,
                                      dt=dt_used, n_steps=n_steps, run_id=run_id,
                                      n_snapshots=jio.n_snapshots_planned(n_steps, cfg.snapshot_every),
@@ -328,7 +361,7 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
 
 
 def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_dt: bool = False) -> int:
-    if not paths.checkpoint.exists():
+    if not (paths.checkpoint.exists() or jck.spare_path(paths.checkpoint).exists()):
         if paths.final.exists() and jio.is_complete(paths.final):
             _same_config(cfg, _stored_config(paths.final), where=str(paths.final))
             if not paths.xdmf.exists():
@@ -337,19 +370,19 @@ def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_d
             return 0
         raise InputError(f"cannot resume: no checkpoint {paths.checkpoint} (start the run again "
                          "with --overwrite)")
-    ckpt = jck.read_checkpoint(paths.checkpoint)
+    ckpt = jck.read_latest(paths.checkpoint, say=lambda msg: print(f"jaxsph run: {msg}", file=sys.stderr))
     _same_config(cfg, json.loads(ckpt.config_json), where=str(paths.checkpoint))
     if paths.partial.exists() and _partial_marked_complete(paths.partial, ckpt.run_id):
         # died between marking the output complete and renaming it
         jio.finalize_partial(paths)
-        paths.checkpoint.unlink(missing_ok=True)
+        jck.remove_checkpoints(paths.checkpoint)
         say(f"finished {paths.final}")
         return 0
     if not paths.partial.exists() and _run_id(paths.final) == ckpt.run_id and jio.is_complete(paths.final):
         # died after the rename, before the checkpoint was removed
         if not paths.xdmf.exists():
             jio.write_xdmf(paths.final, paths.xdmf)
-        paths.checkpoint.unlink(missing_ok=True)
+        jck.remove_checkpoints(paths.checkpoint)
         say(f"{paths.final} is already complete; nothing to resume")
         return 0
 
@@ -513,7 +546,7 @@ def _loop(cfg, paths, sim, writer, state, nbrs, *, n_steps, dt, ckpt_step, quiet
         bar.close()
     elapsed = time.perf_counter() - t0
     writer.finalize()
-    paths.checkpoint.unlink(missing_ok=True)
+    jck.remove_checkpoints(paths.checkpoint)
     say(f"wrote {paths.final} ({writer_snapshots(paths.final)} snapshots, t = {float(jio.fluid_state(state).t):.6g} s) "
         f"and {paths.xdmf.name}; {steps_done} steps in {elapsed:.1f} s "
         f"({n_particles * steps_done / max(elapsed, 1e-9):.3g} particle-steps/s)")

@@ -232,10 +232,44 @@ def check_document(raw: dict, tables: Sequence[Table], *, top_keys: Sequence[Key
     return out
 
 
-def read_toml(path, what: str) -> tuple[dict, str]:
+def parse_override(item: str) -> tuple[list, Any]:
+    """``"table.key=VALUE"`` -> (["table", "key"], value); VALUE is read as a TOML value
+    (``40``, ``1e-3``, ``true``, ``[1, 2]``, ``"text"``), and a bare word that is not one is a
+    string (``--set scene.name=couette``)."""
+    key, sep, value = item.partition("=")
+    parts = [p.strip() for p in key.split(".")]
+    if not sep or not all(parts):
+        raise ConfigError(f"--set {item!r}: expected TABLE.KEY=VALUE (e.g. --set time.t_end=0.1)")
+    value = value.strip()
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        if not value or any(c in value for c in "[]{}\"\'=\n"):
+            raise ConfigError(f"--set {item!r}: {value!r} is not a TOML value") from None
+        parsed = value
+    return parts, parsed
+
+
+def apply_overrides(doc: dict, items, what: str) -> dict:
+    """``doc`` with each ``--set TABLE.KEY=VALUE`` of ``items`` put in (the validator then checks
+    them like keys of the file)."""
+    for item in items or ():
+        parts, value = parse_override(item)
+        node = doc
+        for i, part in enumerate(parts[:-1]):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: {'.'.join(parts[:i + 1])} is not a table in the {what}")
+        node[parts[-1]] = value
+    return doc
+
+
+def read_toml(path, what: str, overrides=()) -> tuple[dict, str]:
     """(parsed document, text) of the TOML file at ``path``; ``what`` names it in errors
     ("config", "campaign", ...). A missing path, a directory, a special or empty file, bytes that
-    are not UTF-8 and malformed TOML each get their own one-line ConfigError."""
+    are not UTF-8, malformed TOML (a duplicated key or table included) each get their own one-line
+    ConfigError. ``overrides``: ``--set TABLE.KEY=VALUE`` items put into the document
+    (``apply_overrides``); the text then ends with a comment that lists them."""
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"{what} file not found: {p}")
@@ -254,9 +288,14 @@ def read_toml(path, what: str) -> tuple[dict, str]:
     except UnicodeDecodeError:
         raise ConfigError(f"{what} {p}: not a text file (not UTF-8)") from None
     try:
-        return tomllib.loads(text), text
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{what} {p}: malformed TOML: {' '.join(str(exc).split())}") from None
+    if overrides:
+        apply_overrides(doc, overrides, what)
+        text = text.rstrip("\n") + "\n\n# overridden on the command line:\n" + "".join(
+            f"#   --set {item}\n" for item in overrides)
+    return doc, text
 
 
 # --------------------------------------------------------------------------- reference

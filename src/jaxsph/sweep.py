@@ -1,7 +1,7 @@
 """``jaxsph sweep``: the reduced model vmapped over an (f, H0) grid -> phase diagram.
 
     jaxsph sweep calibrate/sweep_rollers.toml --grid f=10,20,30,40 --grid H0=25,50 \
-        [--out DIR] [--batch-size B]
+        [--out DIR] [--batch-size B] [--set TABLE.KEY=VALUE] [--dry-run] [--quiet]
 
 The grid points are flattened, padded to whole batches of ``B`` (so every batch has the
 same shape and the simulation compiles once), and the batch axis is sharded over all local
@@ -19,7 +19,7 @@ averaged over the last ``window_periods`` field periods:
 * ``imbalance``  spinner imbalance of the window-averaged spins (spinners only;
   threshold 1 % of the field's angular frequency)
 
-and writes ``DIR/sweep.h5`` (h5py; arrays of shape (n_f, n_H0), the grids, the config
+and writes ``DIR/sweep.h5`` (default DIR: ``out/<config stem>`` beside the config; h5py; arrays of shape (n_f, n_H0), the grids, the config
 text) and ``DIR/phase_diagram.png`` (matplotlib, without pyplot).
 
 Config (TOML; the tables are declared in ``TABLES`` with ``jaxsph.schema``, reference in
@@ -50,6 +50,7 @@ import dataclasses
 import inspect
 import os
 import time
+from pathlib import Path
 from typing import Optional
 
 import jax
@@ -170,9 +171,10 @@ def config_from_dict(d: dict) -> SweepConfig:
     return cfg
 
 
-def load_config(path) -> SweepConfig:
-    """Read and validate a sweep TOML (ConfigError, one line, on any problem)."""
-    return config_from_dict(S.read_toml(path, "sweep config")[0])
+def load_config(path, overrides=()) -> SweepConfig:
+    """Read and validate a sweep TOML (ConfigError, one line, on any problem); ``overrides``:
+    ``--set TABLE.KEY=VALUE`` items (``schema.apply_overrides``)."""
+    return config_from_dict(S.read_toml(path, "sweep config", overrides)[0])
 
 
 def _grid_values(vals, key):
@@ -374,22 +376,48 @@ def add_arguments(parser):
     parser.add_argument("config", help="sweep TOML config (e.g. calibrate/sweep_rollers.toml)")
     parser.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,...",
                         help="grid values for f [Hz] or H0 [Oe]; repeat for both (overrides [grid])")
-    parser.add_argument("--out", default="sweep_out", help="output directory (default: sweep_out)")
+    parser.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                        help="override a config key (repeatable; VALUE in TOML syntax), e.g. --set model.n=32")
+    parser.add_argument("--out", default=None, help="output directory (default: out/<config name> beside the config)")
     parser.add_argument("--batch-size", type=int, default=None,
                         help="grid points per compiled batch (default: all at once)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the grid, the step counts and the resolved settings; run nothing")
+
+
+def default_output(config_path) -> str:
+    """``out/<config stem>`` in the config file's folder."""
+    p = Path(config_path)
+    return str(p.parent / "out" / p.stem)
 
 
 def main(args) -> int:
-    raw, text = S.read_toml(args.config, "sweep config")
+    from jaxsph import resources
+
+    raw, text = S.read_toml(args.config, "sweep config", args.set)
     cfg = dataclasses.replace(config_from_dict(raw), **parse_grid_args(args.grid))
+    if args.batch_size is not None and args.batch_size < 1:
+        raise ConfigError(f"--batch-size: must be >= 1, got {args.batch_size}")
+    out = args.out if args.out is not None else default_output(args.config)
+    if args.dry_run:
+        steps = cfg.n_periods * cfg.steps_per_period
+        print(f"sweep: {cfg.kind}, N = {cfg.n}, {len(cfg.f)} x {len(cfg.H0)} = {len(cfg.f) * len(cfg.H0)} grid points "
+              f"(f = {list(cfg.f)} Hz, H0 = {list(cfg.H0)} Oe), {steps:,} steps each (n_sub >= {cfg.n_sub}); "
+              f"would write {out}/sweep.h5 and phase_diagram.png")
+        print(f"settings: {cfg}")
+        return 0
+    resources.check_output_folder(out)
+    quiet = getattr(args, "quiet", False)
     s0, base, static = build_model(cfg)
     n_window = cfg.window_periods * cfg.steps_per_period // static.every
     t0 = time.perf_counter()
     metrics = run_sweep(s0, base, static, cfg.f, cfg.H0, n_window=n_window, batch_size=args.batch_size)
     wall = time.perf_counter() - t0
-    h5, png = write_outputs(args.out, dataclasses.replace(cfg, n_sub=static.n_sub), cfg.f, cfg.H0, metrics, text)
+    h5, png = write_outputs(out, dataclasses.replace(cfg, n_sub=static.n_sub), cfg.f, cfg.H0, metrics, text)
     print(f"sweep: {cfg.kind}, N = {cfg.n}, n_sub = {static.n_sub}, {len(cfg.f)} x {len(cfg.H0)} points on "
           f"{len(jax.local_devices())} device(s) in {wall:.1f} s -> {h5}, {png}")
+    if quiet:  # the table is in sweep.h5
+        return 0
     print("   f[Hz]  H0[Oe]   |phi_R|   polar   flock   speed[mm/s]" + ("  imbalance" if "imbalance" in metrics else ""))
     for i, f in enumerate(cfg.f):
         for j, h in enumerate(cfg.H0):

@@ -1,6 +1,6 @@
 """Calibration: fit reduced-model parameters to PIV observables by gradient descent.
 
-    jaxsph calibrate calibrate/<name>.toml [--out DIR] [--no-progress]
+    jaxsph calibrate calibrate/<name>.toml [--out DIR] [--set TABLE.KEY=VALUE] [--dry-run] [--quiet]
 
 A campaign TOML (``campaign``) names the data, the model scene, the fitted parameters and
 the optimiser. ``run_campaign`` builds the forward model (``forward``: reduced rollers over
@@ -22,6 +22,7 @@ parameters; ``jaxsph calibrate`` prints it as one line and exits with status 3.
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -111,18 +112,33 @@ def _curves(camp, prob, pred_init, pred_fit):
 def add_arguments(parser):
     """Arguments of ``jaxsph calibrate``."""
     parser.add_argument("campaign", help="campaign TOML, e.g. calibrate/rollers_vortex.toml")
-    parser.add_argument("--out", default=None, help="output directory (default: [output].dir or "
-                                                    "calibrate/out/<name>)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--out", default=None, help="output directory (default: [output].dir, else "
+                                                    "out/<name> beside the campaign file)")
+    parser.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                        help="override a campaign key (repeatable; VALUE in TOML syntax), e.g. --set fit.steps=5")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="check the campaign and its data files, print what would be fitted; fit nothing")
+    # the former name of the global --quiet
+    parser.add_argument("--no-progress", dest="quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="the same as --quiet")
 
 
 def main(args) -> int:
     """``jaxsph calibrate``: load, fit, print the summary, write the result files."""
-    camp = load_campaign(args.campaign, out_dir=args.out)
+    camp = load_campaign(args.campaign, out_dir=args.out, overrides=args.set)
+    quiet = getattr(args, "quiet", False)
     t0 = time.perf_counter()
-    print(f"jaxsph calibrate: campaign {camp.name!r}, data {camp.data['path']}, fitting "
-          f"{', '.join(s.name for s in camp.specs)} with {camp.fit['method']}", flush=True)
-    res, curves = run_campaign(camp, progress=not args.no_progress)
+    if args.dry_run:
+        f = camp.fit
+        print(f"jaxsph calibrate: campaign {camp.name!r} ({camp.source}), data {camp.data['kind']} from "
+              f"{camp.data['path']}; would fit {', '.join(s.name for s in camp.specs)} with {f['method']} "
+              f"(at most {f['steps']} iterations) into {camp.out_dir}")
+        print(f"  model: {camp.model or 'the scene builder defaults'}; windows: {camp.windows or '-'}")
+        return 0
+    if not quiet:
+        print(f"jaxsph calibrate: campaign {camp.name!r}, data {camp.data['path']}, fitting "
+              f"{', '.join(s.name for s in camp.specs)} with {camp.fit['method']}", flush=True)
+    res, curves = run_campaign(camp, progress=not quiet)
     h5p, pngp = save_result(camp.out_dir, res, curves, campaign=camp.name, config_text=camp.text)
     print(res.summary())
     if "phi_R_data" in res.extra:

@@ -216,14 +216,14 @@ class Campaign:
     text: str
 
 
-def load_campaign(path, out_dir=None, *, require_data=True) -> Campaign:
+def load_campaign(path, out_dir=None, *, require_data=True, overrides=()) -> Campaign:
     """Read and validate a campaign TOML; raises ConfigError (one line) on any problem.
 
     require_data=False skips the existence check of the data files (used when generating
     synthetic data for the campaign).
     """
     path = Path(path)
-    raw, text = S.read_toml(path, "campaign")
+    raw, text = S.read_toml(path, "campaign", overrides)  # overrides: --set TABLE.KEY=VALUE items
     doc = S.check_document(raw, TABLES, top_keys=TOP_KEYS)
     name = doc["name"] if doc["name"] is not None else path.stem
     res = {t: doc[t] for t in ("windows", "data", "observable", "fit", "output")}

@@ -7,7 +7,7 @@
 Writes ``DIR/report.md`` (one section per figure: what was run, a table with the paper's
 value, ours, the model that produced ours and whether the stated criterion is met, and the
 PNG plots next to it) and ``DIR/results.json`` (the same numbers). Default DIR:
-``reproduce_out/<FIGURE>``. Paper: Wang, Canic, Kokot, Snezhko & Aranson, Phys. Rev. Fluids
+``out/<FIGURE>`` in the current folder. Paper: Wang, Canic, Kokot, Snezhko & Aranson, Phys. Rev. Fluids
 4, 013701 (2019).
 
 ======  =========================================================  ==========================
@@ -108,7 +108,7 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
                               f"{', '.join(map(str, ROLLER_FRICTION))} SPH spacings per roller radius (the "
                               "resolutions with a fitted contact friction)")
         sc = dataclasses.replace(sc, roller_n_radius=int(roller_resolution))
-    out_dir = out_dir or os.path.join("reproduce_out", figure.replace(",", "_"))
+    out_dir = out_dir or default_output(figure)
     os.makedirs(out_dir, exist_ok=True)
     roller_params = None
     if params is not None:
@@ -126,12 +126,17 @@ def reproduce(figure: str, scale: str = "small", out_dir=None, seed: int = 0, pa
     return write_report(out_dir, figure, scale, results, time.perf_counter() - t0, scale=sc)
 
 
+def default_output(figure: str) -> str:
+    """``out/<FIGURE>`` in the current folder (the command reads no file to put it beside)."""
+    return os.path.join("out", figure.replace(",", "_"))
+
+
 def add_arguments(parser):
-    """Arguments of ``jaxsph reproduce``."""
+    """Arguments of ``jaxsph reproduce`` (``--quiet``: do not say on stderr what runs)."""
     parser.add_argument("figure", help=f"figure ({', '.join(FIGURES)}), group ({', '.join(GROUPS)}) or a "
                                        "comma-separated list (fig7,fig10,fig11)")
     parser.add_argument("--scale", default="small", help="small (default; minutes) or paper (paper's counts; hours)")
-    parser.add_argument("--out", default=None, help="output directory (default: reproduce_out/FIGURE)")
+    parser.add_argument("--out", default=None, help="output directory (default: out/FIGURE in the current folder)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (initial positions and moments)")
     parser.add_argument("--params", default=None, metavar="SWEEP.toml",
                         help="take the reduced rollers' [params] from a jaxsph sweep config (e.g. "
@@ -140,11 +145,39 @@ def add_arguments(parser):
                         help="SPH spacings per radius of the full-model roller (fig4, fig8, fig9): "
                              f"{', '.join(map(str, ROLLER_FRICTION))}; default: the scale's (2 small, 3 paper); "
                              "the contact friction follows it (ROLLER_FRICTION)")
-    parser.add_argument("--quiet", action="store_true", help="do not say on stderr what runs")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="check the arguments and print what would run (figures, scale, sizes); run nothing")
+
+
+def _dry_run(args) -> int:
+    names = resolve(args.figure)
+    if args.scale not in SCALES:
+        raise ConfigError(f"--scale: {args.scale!r} unknown; allowed: {', '.join(SCALES)}")
+    if not (0 <= args.seed < 2**32):
+        raise ConfigError(f"--seed {args.seed!r}: out of range; allowed: integers 0 ... 2^32 - 1")
+    if args.roller_resolution is not None and args.roller_resolution not in ROLLER_FRICTION:
+        raise ConfigError(f"--roller-resolution {args.roller_resolution!r}: allowed: "
+                          f"{', '.join(map(str, ROLLER_FRICTION))}")
+    sc = SCALES[args.scale]
+    n_radius = args.roller_resolution or sc.roller_n_radius
+    print(f"jaxsph reproduce {args.figure}: would run {', '.join(names)} at the {args.scale} scale, seed {args.seed}, "
+          f"into {args.out or default_output(args.figure)}")
+    print(f"  reduced rollers: {sc.rollers_n} over {sc.rollers_periods} periods ({sc.steps_per_period} steps each); "
+          f"spinners: {sc.spinners_n} over {sc.spinners_periods} periods; full-model roller: {n_radius} SPH "
+          f"spacings per radius over {sc.roller_periods:g} periods")
+    if args.params is not None:
+        p = sweep.load_config(args.params)
+        if p.kind != "rollers":
+            raise ConfigError(f"--params {args.params}: model.kind is {p.kind!r}; the override is for the reduced "
+                              "rollers (kind = \"rollers\")")
+        print(f"  reduced rollers' parameters from {args.params}: {p}")
+    return 0
 
 
 def main(args) -> int:
     """``jaxsph reproduce``: run, write the report, print its table rows."""
+    if args.dry_run:
+        return _dry_run(args)
     path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=not args.quiet,
                      roller_resolution=args.roller_resolution)
     print(f"jaxsph reproduce {args.figure}: wrote {path}")

@@ -36,9 +36,19 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
 
 from jaxsph.sph.state import Static
+
+# jax-md is imported where a list is made: its import runs jax code (~4 s on 2 cores) that
+# reading a config, `--dry-run` and the CLI's error paths do not need
+
+
+def __getattr__(name):  # neighbors.partition / neighbors.space, imported on first use
+    if name in ("partition", "space"):
+        import importlib
+
+        return importlib.import_module(f"jax_md.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 REBUILDS = ("jaxsph", "jax-md")
 
@@ -80,6 +90,8 @@ class NeighborFn:
         self.skin = float(settings.skin)
         self.settings = settings
         self._searches: dict = {}
+        from jax_md import partition, space
+
         disp, _ = space.periodic(jnp.asarray(static.box))
         self.jaxmd = partition.neighbor_list(
             disp, jnp.asarray(static.box), r_cutoff=static.cutoff, dr_threshold=settings.skin,
@@ -179,6 +191,8 @@ class _CellSearch:
         d = r - nbrs.reference_position
         d = d - box * jnp.round(d / box)
         moved = jnp.max(jnp.sum(d * d, axis=-1)) > self.threshold_sq
+
+        from jax_md import partition
 
         def rebuild(nb):
             idx, most, fullest = self.search(r)

@@ -46,12 +46,12 @@ def _parse_value(text):
 
 
 def add_arguments(p: argparse.ArgumentParser):
+    """Arguments of ``jaxsph validate`` (``--quiet``, a global option: no progress bar on stderr)."""
     p.add_argument("case", nargs="?", default=None,
                    help=f"one of: {', '.join(CASES)}; or 'all' (every case at its defaults, needs --out)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene or case option (repeatable), e.g. --set dim=3 --set n=16")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr otherwise)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write DIR/<case>.json (result and provenance) and remake DIR/report.md")
     p.add_argument("--report", metavar="DIR", default=None,
