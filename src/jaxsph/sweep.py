@@ -331,12 +331,12 @@ def write_outputs(out_dir, cfg: SweepConfig, f_values, h0_values, metrics, confi
     with h5py.File(tmp, "w") as fh:
         fh.create_dataset("f", data=np.asarray(f_values))
         fh.create_dataset("H0", data=np.asarray(h0_values))
-        fh["f"].attrs["unit"] = "Hz"
-        fh["H0"].attrs["unit"] = "Oe"
+        fh["f"].attrs["units"] = "Hz"
+        fh["H0"].attrs["units"] = "Oe"
         for k, v in metrics.items():
             fh.create_dataset(k, data=v)
             fh[k].attrs["axes"] = "f, H0"
-        fh["speed"].attrs["unit"] = "m/s"
+            fh[k].attrs["units"] = "m/s" if k == "speed" else "1"  # the order parameters are pure numbers
         fh.attrs["kind"] = cfg.kind
         fh.attrs["config"] = config_text
         fh.attrs["settings"] = repr(cfg)

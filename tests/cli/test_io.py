@@ -470,3 +470,49 @@ def test_partial_file_survives_sigkill_during_writes(tmp_path):
         np.testing.assert_array_equal(d["step"], np.arange(k))
         ref, _ = _toy(n=20000, t=0.1 * (k - 1), step=k - 1, seed=(k - 1) % 7)
         np.testing.assert_array_equal(d["r"][-1], np.asarray(ref.particles.r))
+
+
+# ---------------------------------------------------------------- the unit attribute in the other outputs
+
+
+def test_sweep_output_has_units_on_every_dataset(tmp_path):
+    import types
+
+    from jaxsph import sweep
+
+    metrics = {k: np.full((2, 3), 0.5) for k in ("phi_R", "phi_R_signed", "polar", "flock_order", "speed")}
+    cfg = types.SimpleNamespace(kind="rollers", n=8)
+    h5p, _ = sweep.write_outputs(tmp_path, cfg, [10.0, 20.0], [25.0, 50.0, 75.0], metrics)
+    with h5py.File(h5p) as f:
+        units = {name: f[name].attrs["units"] for name in f}
+        assert not any("unit" in ds.attrs for ds in f.values())  # one name: units
+    assert units == {"f": "Hz", "H0": "Oe", "speed": "m/s", "phi_R": "1", "phi_R_signed": "1", "polar": "1",
+                     "flock_order": "1"}
+
+
+def test_calibration_result_has_units_on_curves_and_plot(tmp_path, monkeypatch):
+    from jaxsph.calibration import FitResult, output
+
+    res = FitResult(names=["alpha_s", "alpha_r"], values=np.array([0.3, 5e-15]), stderr=np.array([0.01, 1e-16]),
+                    cov=np.diag([1e-4, 1e-32]), init=np.array([0.2, 4e-15]), loss_history=np.array([2.0, 1.0]),
+                    chi2_red=1.0, n_data=4, sigma_given=True, method="lbfgs", converged=True, wall_s=1.0,
+                    units=["-", "N m s"])
+    curves = {"x": np.array([1e-4, 2e-4, 1e-4, 2e-4]), "data": np.ones(4), "sigma": np.full(4, 0.1),
+              "model_init": np.zeros(4), "model_fit": np.ones(4), "x_units": "m", "y_units": "m/s",
+              "segments": [("v_theta", np.array([0, 1])), ("v_r", np.array([2, 3]))],
+              "xlabel": "r [mm]", "ylabel": "velocity [mm/s]", "x_scale": 1e3, "y_scale": 1e3}
+    figures = []
+    real_close = output.plotting.close
+    monkeypatch.setattr(output.plotting, "close", lambda fig: (figures.append(
+        (fig.axes[0].get_xlabel(), fig.axes[1].get_ylabel(), fig.axes[1].texts[0].get_text())), real_close(fig)))
+    h5p, _ = output.save_result(tmp_path, res, curves, campaign="t")
+    with h5py.File(h5p) as f:
+        assert list(f["values"].attrs["units"]) == ["-", "N m s"] == list(f["stderr"].attrs["units"])
+        assert f["loss_history"].attrs["units"] == "1"
+        assert f["curves/x"].attrs["units"] == "m"
+        for k in ("data", "sigma", "model_init", "model_fit"):
+            assert f["curves"][k].attrs["units"] == "m/s", k
+        assert [s.decode() for s in f["curves/segment"][()]] == ["v_theta", "v_theta", "v_r", "v_r"]
+    xlabel, loss_label, box = figures[0]
+    assert xlabel == "r [mm]" and loss_label.startswith("loss")
+    assert box.splitlines() == ["alpha_s = 0.3 ± 0.01", "alpha_r = 5e-15 ± 1e-16 [N m s]"]

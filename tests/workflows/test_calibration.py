@@ -177,7 +177,7 @@ def test_save_result_atomic(tmp_path, monkeypatch):
                       init=np.array([1.4]), loss_history=np.array([2.0, 1.0]), chi2_red=1.0,
                       n_data=3, sigma_given=True, method="lbfgs", converged=True, wall_s=1.0)
     curves = {"x": np.arange(3.0), "data": np.ones(3), "sigma": np.ones(3) * 0.1,
-              "model_init": np.zeros(3), "model_fit": np.ones(3)}
+              "model_init": np.zeros(3), "model_fit": np.ones(3), "x_units": "m", "y_units": "m/s"}
     h5p, png = C.save_result(tmp_path / "out", res, curves, campaign="t")
     with h5py.File(h5p) as f:
         np.testing.assert_allclose(f["values"][()], [1.0])

@@ -93,7 +93,9 @@ def _curves(camp, prob, pred_init, pred_fit):
                 "sigma": np.asarray(prob.sigma)[:k][m] if prob.sigma_given else None,
                 "model_init": pred_init[m], "model_fit": pred_fit[m],
                 "xlabel": "t (interval mid-point) [model time unit]",
-                "ylabel": "V [length/time], Omega [1/time] (model units)", "x_scale": 1.0, "y_scale": 1.0}
+                "ylabel": "V [length/time], Omega [1/time] (model units)", "x_scale": 1.0, "y_scale": 1.0,
+                "x_units": "model time unit",
+                "y_units": "V rows: model length unit/model time unit; Omega rows: rad/model time unit"}
     if camp.data["kind"] == "profile":
         comps = [c for c in COMPONENTS if c in prob.data]
         rs = np.concatenate([prob.data[c].r for c in comps])
@@ -106,7 +108,7 @@ def _curves(camp, prob, pred_init, pred_fit):
             "sigma": np.asarray(prob.sigma)[:k][m] if prob.sigma_given else None,
             "model_init": pred_init[m], "model_fit": pred_fit[m], "xlabel": xl,
             "ylabel": "velocity [mm/s]", "x_scale": 1e3 if camp.data["kind"] == "profile" else 1.0,
-            "y_scale": 1e3}
+            "y_scale": 1e3, "x_units": "m" if camp.data["kind"] == "profile" else "1", "y_units": "m/s"}
 
 
 def add_arguments(parser):
@@ -135,6 +137,9 @@ def main(args) -> int:
               f"(at most {f['steps']} iterations) into {camp.out_dir}")
         print(f"  model: {camp.model or 'the scene builder defaults'}; windows: {camp.windows or '-'}")
         return 0
+    from jaxsph import resources
+
+    resources.check_output_folder(camp.out_dir)
     if not quiet:
         print(f"jaxsph calibrate: campaign {camp.name!r}, data {camp.data['path']}, fitting "
               f"{', '.join(s.name for s in camp.specs)} with {camp.fit['method']}", flush=True)
