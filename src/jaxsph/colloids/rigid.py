@@ -92,10 +92,9 @@ from jaxsph.colloids import contact, magnetics
 from jaxsph.sph import neighbors
 from jaxsph.errors import ConfigError, UnstableRunError
 from jaxsph.sph.boundaries import wall_extrapolation
-from jaxsph.sph.fluid import (ETA2_FACTOR, conserve_volume, gather, momentum_rate, pair_geometry, restrict,
-                          shifting_displacement, tait_pressure)
-from jaxsph.sph.integrate import Forces, make_terms
-from jaxsph.sph.kernels import get_kernel, w
+from jaxsph.sph.fluid import ETA2_FACTOR, Pairs, components, conserve_volume, pair_pass, tait_pressure
+from jaxsph.sph.integrate import Forces, fluid_forces, make_terms
+from jaxsph.sph.kernels import get_kernel
 from jaxsph.sph.state import COLLOID, Params, SimState, Static
 
 
@@ -273,9 +272,9 @@ def make_coupled_terms(static: Static, bodies_nm: int):
     geometry, continuity, _ = make_terms(static)
     cs = static.colloid_slice
     kernel = get_kernel(static.kernel)
-    nf, nw = static.n_fluid, static.n_wall
-    fl, wl = static.fluid_slice, static.solid_slice
-    vol0 = static.dx**static.dim
+    nf, nw, dim = static.n_fluid, static.n_wall, static.dim
+    wl = static.solid_slice
+    vol0 = static.dx**dim
 
     def forces(geo, v, rho, mass, params, omega_m) -> Forces:
         """As integrate.make_terms' forces (Adami walls for all solid rows), except that the members'
@@ -285,45 +284,45 @@ def make_coupled_terms(static: Static, bodies_nm: int):
         translating wall but reads the rigid rotation between r_j and r~_j as slip."""
         geo_f, geo_w = geo
         p = tait_pressure(rho, params)
-        wall = wall_extrapolation(v[wl], v, rho, p, geo_w, params, static, kernel)
+        wall = wall_extrapolation(geo_w, v[wl], v, rho, p, params, static)
         rows = slice(nw, nw + static.n_colloid)  # member rows inside the solid rows
-        fluid_j = geo_w.mask[rows] & (geo_w.j[rows] < nf)
-        wgt = jnp.where(fluid_j, w(kernel, jnp.sqrt(geo_w.r2[rows]), params.h, static.dim), 0.0)
-        sw = jnp.sum(wgt, axis=1)
-        inv = jnp.where(sw > 0, 1.0 / jnp.where(sw > 0, sw, 1.0), 0.0)
-        mean_dr = jnp.sum(wgt[..., None] * geo_w.dr[rows], axis=1) * inv[:, None]  # r_j - r~_j
-        ghost = wall.v_ghost.at[rows].add(-omega_cross(omega_m, mean_dr))
+        ghost = wall.v_ghost.at[rows].add(-omega_cross(omega_m, wall.mean_dr[rows]))
         p = p.at[wl].set(wall.p)
         rho = rho.at[wl].set(wall.rho)
         v_visc = v.at[wl].set(ghost)
-        mass = mass.at[wl].set(rho[wl] * vol0)
-        a_f = momentum_rate(fl, v_visc, rho, p, mass, geo_f, params) + params.body_force
-        return Forces(acc=jnp.zeros_like(v).at[fl].set(a_f), rho=rho, p=p, v_visc=v_visc, mass=mass)
+        return fluid_forces(static, geo_f, v_visc, rho, p, mass.at[wl].set(rho[wl] * vol0), mass, params)
 
     def hydro(r, idx, f, arm, omega, bodies: Bodies, params: Params):
-        # pairs of the member rows (layout-independent: the public pair_geometry), fluid neighbours only
-        box = jnp.asarray(static.box, r.dtype)
-        g = pair_geometry(r[cs], r, idx[cs], box, static.cutoff, kernel, params.h, static.dim)
-        g = restrict(g, g.j < static.n_fluid)
-        acc = momentum_rate(cs, f.v_visc, f.rho, f.p, f.mass, g, params)
-        # the same Morris viscous term evaluated on the body's own rigid rotation (pair velocity
-        # difference v_i - v_j = Omega x (r_i - r_j)); subtracting its torque = the torque of the velocity
-        # relative to the rigid motion, for which the Laplacian and Newtonian tractions agree
+        """(F, T) of the bodies: the pair forces of the member rows with their fluid neighbours, the
+        torque less that of the Morris term on the body's own rigid rotation (module docstring)."""
         eta2 = ETA2_FACTOR * params.h**2
-        mu = params.rho0 * params.nu
-        rho_i = jnp.where(g.mask, gather(f.rho, g.j), 1.0)
-        visc = gather(f.mass, g.j) * (2.0 * mu) / (f.rho[cs][:, None] * rho_i) * \
-            jnp.sum(g.dr * g.gw, axis=-1) / (g.r2 + eta2)
-        om_m = omega[bodies.member_of]
-        if static.dim == 2:
-            rot = om_m[:, None, None] * jnp.stack([-g.dr[..., 1], g.dr[..., 0]], -1)
-        else:
-            rot = jnp.cross(jnp.broadcast_to(om_m[:, None, :], g.dr.shape), g.dr)
-        acc_rigid = jnp.sum(visc[..., None] * rot, axis=1)
+        two_mu = 2.0 * params.rho0 * params.nu
+        pairs = Pairs(r[cs], r, idx[cs], tuple(static.box), static.cutoff, kernel, params.h, nf)
+
+        def fn(g, i, j):
+            v_i, rho_i, p_i, om_i = i
+            v_j, m_j, pr_j, mrho_j, inv_rho2_j = j[:dim], j[dim], j[dim + 1], j[dim + 2], j[dim + 3]
+            pterm = m_j * ((p_i / rho_i**2)[:, None] + pr_j) * g.gs
+            visc = mrho_j * (two_mu / rho_i)[:, None] * g.gs * g.r2 / (g.r2 + eta2)
+            # the pair velocity difference of the rigid rotation, v_i - v_j = Omega x (r_i - r_j)
+            if dim == 2:
+                rot = (-om_i[:, None] * g.dr[1], om_i[:, None] * g.dr[0])
+            else:
+                rot = tuple(om_i[:, (a + 1) % 3, None] * g.dr[(a + 2) % 3] - om_i[:, (a + 2) % 3, None] * g.dr[(a + 1) % 3]
+                            for a in range(3))
+            # the pressure term with p_i = p_j = 1 Pa (for the pressure closure)
+            unit = m_j * ((1.0 / rho_i**2)[:, None] + inv_rho2_j) * g.gs
+            vec = lambda f: jnp.stack([jnp.sum(f(a), axis=1) for a in range(dim)], -1)
+            return (vec(lambda a: visc * (v_i[:, a][:, None] - v_j[a]) - pterm * g.dr[a]),
+                    vec(lambda a: visc * rot[a]), vec(lambda a: -unit * g.dr[a]), jnp.any(g.mask, axis=1))
+
+        cols = components(f.v_visc) + (f.mass, f.p / f.rho**2, f.mass / f.rho, 1.0 / f.rho**2)
+        acc, acc_rigid, per_unit_p, wet = pair_pass(
+            pairs, fn, (f.v_visc[cs], f.rho[cs], f.p[cs], omega[bodies.member_of]), cols)
         fj = f.mass[cs][:, None] * acc
         nc = bodies.mass.shape[0]
         if static.pressure_closure:
-            fj = fj - _uniform_pressure_response(g, f, cs, bodies, nc)
+            fj = fj - _uniform_pressure_response(per_unit_p, wet, f, cs, bodies, nc)
         F = jax.ops.segment_sum(fj, bodies.member_of, nc)
         T = jax.ops.segment_sum(_cross(arm, fj - f.mass[cs][:, None] * acc_rigid), bodies.member_of, nc)
         return F, T
@@ -331,16 +330,14 @@ def make_coupled_terms(static: Static, bodies_nm: int):
     return geometry, continuity, forces, hydro
 
 
-def _uniform_pressure_response(g, f, cs, bodies: Bodies, nc):
+def _uniform_pressure_response(per_unit_p, wet, f, cs, bodies: Bodies, nc):
     """(nm, D) force on each member from a pressure equal to its body's reference pressure
     everywhere (module docstring, "Pressure closure"): the same symmetric pair sum as
-    ``momentum_rate``'s pressure term with p_i = p_j = p_ref of the body. p_ref is the mean
+    ``momentum_rate``'s pressure term with p_i = p_j = p_ref of the body (per_unit_p: that sum per
+    unit pressure [m/s^2 / Pa]; wet: the members with fluid neighbours). p_ref is the mean
     extrapolated pressure of the body's members that have fluid neighbours (the shell mean of a
     linear field is its value at the centre)."""
-    rho_j = jnp.where(g.mask, gather(f.rho, g.j), 1.0)
-    unit = gather(f.mass, g.j) * ((1.0 / f.rho[cs] ** 2)[:, None] + 1.0 / rho_j**2)
-    per_unit_p = -jnp.sum(unit[..., None] * g.gw, axis=1)  # (nm, D) acceleration per unit pressure
-    wet = jnp.any(g.mask, axis=1).astype(f.p.dtype)
+    wet = wet.astype(f.p.dtype)
     n_wet = jax.ops.segment_sum(wet, bodies.member_of, nc)
     p_ref = jax.ops.segment_sum(wet * f.p[cs], bodies.member_of, nc) / jnp.maximum(n_wet, 1.0)
     return f.mass[cs][:, None] * per_unit_p * p_ref[bodies.member_of][:, None]
@@ -402,9 +399,8 @@ def make_coupled_step(static: Static, bodies: Bodies):
         v_new = jnp.where(is_fluid, P.v + 0.5 * dt * f.acc, P.v)
         _, _, v_m = member_kinematics(col, bodies, box, dim)
         r_fin = P.r
-        if static.shifting > 0.0:
-            shift = shifting_displacement(static.fluid_slice, f.rho, P.mass, geo[0], params, static)
-            r_fin = jnp.mod(r_fin.at[:nf].add(shift), box)
+        if f.shift is not None:
+            r_fin = jnp.mod(r_fin.at[:nf].add(f.shift), box)
         P = P._replace(r=r_fin, v=v_new.at[static.colloid_slice].set(v_m), rho=f.rho, acc=f.acc)
         return CoupledState(SimState(P, state.t + dt, state.step + 1), col), nbrs
 

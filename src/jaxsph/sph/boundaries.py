@@ -25,8 +25,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxsph.sph.fluid import PairGeometry, gather, tait_density
-from jaxsph.sph.kernels import Kernel, w
+from jaxsph.sph.fluid import Pairs, components, pair_pass, tait_density
 from jaxsph.sph.state import Params, Static
 
 
@@ -34,26 +33,29 @@ class WallState(NamedTuple):
     p: jnp.ndarray  # (n_wall,) pressure [Pa]
     rho: jnp.ndarray  # (n_wall,) density [kg/m^3]
     v_ghost: jnp.ndarray  # (n_wall, dim) velocity for the viscous term [m/s]
+    mean_dr: jnp.ndarray  # (n_wall, dim) r_w - r~_w, r~_w the Shepard mean of the fluid neighbours' positions [m]
 
 
-def wall_extrapolation(v_wall, v_fluid_all, rho_all, p_all, geo: PairGeometry, params: Params,
-                       static: Static, kernel: Kernel) -> WallState:
-    """Adami et al. (2012) wall state from the wall rows of the neighbour list.
+def wall_extrapolation(pairs: Pairs, v_wall, v_all, rho_all, p_all, params: Params, static: Static) -> WallState:
+    """Adami et al. (2012) wall state from the wall rows' pairs (r_w - r_f); only fluid neighbours count.
 
-    geo: pair geometry of the wall rows (dr = r_w - r_f); only fluid neighbours count.
+    v_wall (n_wall, dim): prescribed wall velocities [m/s]; v_all, rho_all, p_all: velocities [m/s],
+    densities [kg/m^3] and pressures [Pa] of all particles.
     """
-    fluid_j = geo.mask & (geo.j < static.n_fluid)
-    wgt = jnp.where(fluid_j, w(kernel, jnp.sqrt(geo.r2), params.h, static.dim), 0.0)  # (nw, K)
-    sum_w = jnp.sum(wgt, axis=1)
+    dim = v_wall.shape[1]
+
+    def fn(g, i, j):
+        p_f, rho_f, v_f = j[0], j[1], j[2:]
+        wr = g.w * rho_f
+        vec = lambda f: jnp.stack([jnp.sum(f(a), axis=1) for a in range(dim)], -1)
+        return (jnp.sum(g.w, axis=1), jnp.sum(g.w * p_f, axis=1), vec(lambda a: wr * g.dr[a]),
+                vec(lambda a: g.w * v_f[a]), vec(lambda a: g.w * g.dr[a]))
+
+    sum_w, sum_wp, sum_wrdr, sum_wv, sum_wdr = pair_pass(
+        pairs.fluid_neighbours(static.n_fluid), fn, (), (p_all, rho_all) + components(v_all))
     has_fluid = sum_w > 0.0
     inv = jnp.where(has_fluid, 1.0 / jnp.where(has_fluid, sum_w, 1.0), 0.0)
-
-    p_f = gather(p_all, geo.j)
-    rho_f = gather(rho_all, geo.j)
-    hydro = jnp.sum((wgt * rho_f)[..., None] * geo.dr, axis=1) @ params.body_force
-    p_w = (jnp.sum(wgt * p_f, axis=1) + hydro) * inv
+    p_w = (sum_wp + sum_wrdr @ params.body_force) * inv
     p_w = jnp.where(has_fluid, p_w, params.p_background)
-
-    v_tilde = jnp.sum(wgt[..., None] * gather(v_fluid_all, geo.j), axis=1) * inv[:, None]
-    v_ghost = jnp.where(has_fluid[:, None], 2.0 * v_wall - v_tilde, v_wall)
-    return WallState(p=p_w, rho=tait_density(p_w, params), v_ghost=v_ghost)
+    v_ghost = jnp.where(has_fluid[:, None], 2.0 * v_wall - sum_wv * inv[:, None], v_wall)
+    return WallState(p=p_w, rho=tait_density(p_w, params), v_ghost=v_ghost, mean_dr=sum_wdr * inv[:, None])

@@ -22,20 +22,30 @@ Both pair terms are antisymmetric in (i, j), so fluid-fluid interactions conserv
 momentum exactly (up to round-off). Wall particles enter as neighbours j with the pressure,
 density and ghost velocity given by ``boundaries.wall_extrapolation``.
 
-The pair pass works on jax-md's Dense neighbour format: an (n_rows, K) index array padded
-with N; padded slots are masked.
+The pair terms are sums over the rows' neighbour lists (jax-md's Dense format: an (n_rows, K)
+index array padded with N), evaluated by ``pair_pass``: rows are taken in blocks of
+``PAIR_BLOCK`` (``lax.map``) and each block's geometry (minimum-image displacements, distances,
+kernel values and gradients) is computed there, from per-component neighbour gathers, and summed
+at once. Nothing of size (rows, K, dim) is kept in memory, so a block's per-pair arrays stay in
+the processor cache (benchmarks/bench_fluid.py times this pass against the former one, which
+materialised every pair's displacement and kernel gradient as (rows, K, dim) arrays once a step).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
-from jaxsph.sph.kernels import Kernel, grad_w
+from jaxsph.sph.kernels import Kernel, dw_dr, w
 from jaxsph.sph.state import Params, Static
 
 ETA2_FACTOR = 0.01  # eta^2 = 0.01 h^2 regularises 1/r^2 in the viscous and diffusion terms
+# rows per lax.map step of pair_pass: 2.9-3.3x faster than one block of all rows on the 39,304-particle
+# 3D box (2 CPU cores); 256-1,024 are within the noise of each other (benchmarks/bench_fluid.py)
+PAIR_BLOCK = 512
 
 
 def tait_pressure(rho, params: Params):
@@ -51,59 +61,112 @@ def tait_density(p, params: Params):
     return params.rho0 * x ** (1.0 / params.gamma)
 
 
-def minimum_image(dr, box):
-    """Wrap displacements into the periodic box (all directions; see neighbors.py)."""
-    return dr - box * jnp.round(dr / box)
+@dataclasses.dataclass(frozen=True)
+class Pairs:
+    """The neighbour pairs of some rows, evaluated block by block by ``pair_pass``.
+
+    r_rows (n_rows, dim) positions of the rows [m]; r (N, dim) positions of all particles [m];
+    idx (n_rows, K) the rows' neighbour indices (padding = N); box: periodic lengths [m];
+    cutoff [m]: pairs at or beyond it are left out; h: smoothing length [m]; neighbours j >= max_j
+    are left out (N: all kept; n_fluid: fluid neighbours only, see ``fluid_neighbours``).
+    """
+
+    r_rows: jax.Array
+    r: jax.Array
+    idx: jax.Array
+    box: tuple
+    cutoff: float
+    kernel: Kernel
+    h: jax.Array
+    max_j: int
+
+    def fluid_neighbours(self, n_fluid: int) -> "Pairs":
+        """The same rows with only their neighbours j < n_fluid (fluid particles come first)."""
+        return dataclasses.replace(self, max_j=min(self.max_j, n_fluid))
 
 
-def gather(x, idx):
-    """x[idx] with out-of-range (padding) indices giving zeros."""
-    return jnp.take(x, idx, axis=0, mode="fill", fill_value=0)
+class BlockPairs(NamedTuple):
+    """The pairs of one block of rows, (B, K) arrays; all zero outside ``mask``."""
+
+    mask: jax.Array  # a real neighbour inside the cutoff (and not the particle itself)
+    j: jax.Array  # neighbour indices (padding = N)
+    dr: tuple  # dim arrays: r_i - r_j, minimum image [m]
+    r2: jax.Array  # |r_i - r_j|^2 [m^2]
+    gs: jax.Array  # (dW/dr) / r [1/m^(dim+2)]: grad_i W_ij = gs (r_i - r_j)
+    w: jax.Array  # W(r) [1/m^dim]
 
 
-class PairGeometry(NamedTuple):
-    mask: jnp.ndarray  # (n, K) True for a real neighbour inside the kernel support
-    dr: jnp.ndarray  # (n, K, dim) r_i - r_j (minimum image)
-    r2: jnp.ndarray  # (n, K) |dr|^2
-    j: jnp.ndarray  # (n, K) neighbour indices (padding = N)
-    gw: jnp.ndarray  # (n, K, dim) grad_i W_ij, zero outside the mask
+def components(x) -> tuple:
+    """The columns x[:, a] of an (N, dim) array, as ``pair_pass`` takes vector fields."""
+    return tuple(x[:, a] for a in range(x.shape[1]))
 
 
-def pair_geometry(r_rows, r_all, idx, box, cutoff, kernel: Kernel, h, dim) -> PairGeometry:
-    """Displacements, masks and kernel gradients of the rows' neighbour pairs (computed once a step)."""
-    n_all = r_all.shape[0]
-    dr = minimum_image(r_rows[:, None, :] - gather(r_all, idx), box)
-    r2 = jnp.sum(dr * dr, axis=-1)
-    mask = (idx < n_all) & (r2 < cutoff**2) & (r2 > 0.0)
-    gw = grad_w(kernel, dr, h, dim) * mask[..., None]
-    return PairGeometry(mask, dr, r2, idx, gw)
+def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int = PAIR_BLOCK):
+    """Row sums over neighbour pairs, ``block`` rows at a time.
+
+    fn(g, i, j) -> a pytree of (B, ...) arrays for one block: g is its ``BlockPairs``, i the block's
+    slices of ``rows`` (a tuple of (n_rows, ...) arrays), j the tuple of ``cols`` ((N,) per-particle
+    arrays) gathered at the block's neighbours, (B, K) each (0 at padding). Returns fn's pytree
+    for all rows, (n_rows, ...).
+    """
+    n_rows, _ = pairs.idx.shape
+    n_all, dim = pairs.r.shape
+    size = max(1, min(block, n_rows))
+    n_blocks = -(-n_rows // size)
+    extra = n_blocks * size - n_rows
+
+    def by_block(x, fill=0):
+        x = jnp.concatenate([x, jnp.full((extra,) + x.shape[1:], fill, x.dtype)]) if extra else x
+        return x.reshape((n_blocks, size) + x.shape[1:])
+
+    # one zero row at index N: padded list slots gather zeros without a bounds check
+    tables = tuple(jnp.concatenate([c, jnp.zeros((1,), c.dtype)]) for c in components(pairs.r) + tuple(cols))
+    box, cut2 = pairs.box, pairs.cutoff**2
+
+    def one(args):
+        idx, r_i, i = args
+        gathered = [t.at[idx].get(mode="promise_in_bounds") for t in tables]
+        dr = []
+        for a in range(dim):
+            d = r_i[:, a][:, None] - gathered[a]
+            dr.append(d - box[a] * jnp.round(d / box[a]))
+        r2 = sum(d * d for d in dr)
+        mask = (idx < pairs.max_j) & (r2 < cut2) & (r2 > 0.0)
+        r = jnp.sqrt(jnp.where(mask, r2, 1.0))
+        gs = jnp.where(mask, dw_dr(pairs.kernel, r, pairs.h, dim) / r, 0.0)
+        wv = jnp.where(mask, w(pairs.kernel, r, pairs.h, dim), 0.0)
+        return fn(BlockPairs(mask, idx, tuple(dr), r2, gs, wv), i, tuple(gathered[dim:]))
+
+    out = jax.lax.map(one, (by_block(pairs.idx, n_all), by_block(pairs.r_rows), tuple(by_block(x) for x in rows)))
+    return jax.tree.map(lambda o: o.reshape((n_blocks * size,) + o.shape[2:])[:n_rows], out)
 
 
-def restrict(geo: PairGeometry, keep) -> PairGeometry:
-    """The same pairs with only those where ``keep`` (n, K) is true (e.g. fluid neighbours)."""
-    keep = geo.mask & keep
-    return geo._replace(mask=keep, gw=geo.gw * keep[..., None])
+def _sum_k(x):
+    return jnp.sum(x, axis=1)
 
 
-def continuity_rate(rows: slice, v, rho, mass, geo: PairGeometry, params: Params, static: Static):
+def continuity_rate(pairs: Pairs, rows: slice, v, rho, mass, params: Params, static: Static):
     """d rho_i / dt for the particles in ``rows`` (paper eq. 2, + optional delta-SPH diffusion).
 
-    v: velocities seen by the continuity equation (walls: their prescribed velocity).
+    v: velocities seen by the continuity equation (walls: their prescribed velocity) [m/s];
+    rho [kg/m^3], mass [kg] of all particles.
     """
-    j, m = geo.j, geo.mask
-    rho_i = rho[rows]
-    rho_j = jnp.where(m, gather(rho, j), 1.0)
-    vol_j = gather(mass, j) / rho_j
-    v_ij = v[rows][:, None, :] - gather(v, j)
-    drho = rho_i * jnp.sum(vol_j * jnp.sum(v_ij * geo.gw, axis=-1), axis=1)
-    if static.density_diffusion > 0.0:
-        eta2 = ETA2_FACTOR * params.h**2
-        rdotg = jnp.sum(geo.dr * geo.gw, axis=-1)
-        fluid_j = m & (j < static.n_fluid)
-        psi = 2.0 * (rho_j - rho_i[:, None]) * (-rdotg) / (geo.r2 + eta2)
-        diff = jnp.sum(jnp.where(fluid_j, vol_j * psi, 0.0), axis=1)
-        drho = drho + static.density_diffusion * params.h * params.c0 * diff
-    return drho
+    dim = v.shape[1]
+    eta2 = ETA2_FACTOR * params.h**2
+    diffusion = static.density_diffusion > 0.0
+
+    def fn(g, i, j):
+        v_i, rho_i = i
+        v_j, vol_j, rho_j = j[:dim], j[dim], j[dim + 1]
+        vdr = sum((v_i[:, a][:, None] - v_j[a]) * g.dr[a] for a in range(dim))
+        drho = rho_i * _sum_k(vol_j * g.gs * vdr)
+        if diffusion:
+            fluid_j = g.mask & (g.j < static.n_fluid)
+            psi = 2.0 * (rho_j - rho_i[:, None]) * (-g.gs * g.r2) / (g.r2 + eta2)
+            drho = drho + static.density_diffusion * params.h * params.c0 * _sum_k(jnp.where(fluid_j, vol_j * psi, 0.0))
+        return drho
+
+    return pair_pass(pairs, fn, (v[rows], rho[rows]), components(v) + (mass / rho, rho))
 
 
 def conserve_volume(rho_old, rho_new, mass):
@@ -126,36 +189,42 @@ def conserve_volume(rho_old, rho_new, mass):
     return rho_new + rho_new * (d_vol / jnp.sum(mass / rho_old))
 
 
-def shifting_displacement(rows: slice, rho, mass, geo: PairGeometry, params: Params, static: Static):
-    """Fickian particle shifting (Lind et al. 2012): dr_i = -beta h^2 grad C_i, with the
-    particle concentration C_i = sum_j V_j W_ij, grad C_i = sum_j V_j grad_i W_ij.
+def shifting_displacement(grad_c, params: Params, static: Static):
+    """Fickian particle shifting (Lind et al. 2012): dr_i = -beta h^2 grad C_i [m], with the
+    particle concentration C_i = sum_j V_j W_ij, grad C_i = sum_j V_j grad_i W_ij [1/m]
+    (``momentum_rate`` with ``shift_volume``).
 
     It keeps particles near a uniform distribution in strongly strained flows (the
     Taylor-Green saddle points), where plain SPH particles align into lines and the
     continuity estimate degrades. Velocities are not corrected (low-Re flows); total
     momentum is unchanged since only positions move. Not for free surfaces.
     """
-    rho_j = jnp.where(geo.mask, gather(rho, geo.j), 1.0)
-    vol_j = gather(mass, geo.j) / rho_j
-    grad_c = jnp.sum(vol_j[..., None] * geo.gw, axis=1)
     return -static.shifting * params.h**2 * grad_c
 
 
-def momentum_rate(rows: slice, v_visc, rho, p, mass, geo: PairGeometry, params: Params):
-    """Pressure + viscous acceleration of the particles in ``rows`` (no body force).
+def momentum_rate(pairs: Pairs, rows: slice, v_visc, rho, p, mass, params: Params, *, shift_volume=None):
+    """Pressure + viscous acceleration [m/s^2] of the particles in ``rows`` (no body force).
 
-    v_visc: velocities seen by the viscous term (walls: no-slip ghost velocity);
-    rho, p: densities and pressures of all particles (walls: extrapolated values).
+    v_visc: velocities seen by the viscous term (walls: no-slip ghost velocity) [m/s];
+    rho [kg/m^3], p [Pa], mass [kg]: of all particles (walls: extrapolated values).
+    With ``shift_volume`` (N,) [m^dim], the same pass also returns the concentration gradient
+    grad C_i = sum_j shift_volume_j grad_i W_ij [1/m] of particle shifting: (acc, grad_c).
     """
-    j, m = geo.j, geo.mask
-    rho_i, p_i = rho[rows], p[rows]
-    rho_j = jnp.where(m, gather(rho, j), 1.0)
-    m_j, p_j = gather(mass, j), gather(p, j)
-    pterm = m_j * ((p_i / rho_i**2)[:, None] + p_j / rho_j**2)
-    acc = -jnp.sum(pterm[..., None] * geo.gw, axis=1)
+    dim = v_visc.shape[1]
     eta2 = ETA2_FACTOR * params.h**2
-    mu = params.rho0 * params.nu
-    rdotg = jnp.sum(geo.dr * geo.gw, axis=-1)
-    visc = m_j * (2.0 * mu) / (rho_i[:, None] * rho_j) * rdotg / (geo.r2 + eta2)
-    vv_ij = v_visc[rows][:, None, :] - gather(v_visc, j)
-    return acc + jnp.sum(visc[..., None] * vv_ij, axis=1)
+    two_mu = 2.0 * params.rho0 * params.nu
+    extra = () if shift_volume is None else (shift_volume,)
+
+    def fn(g, i, j):
+        v_i, rho_i, p_i = i
+        v_j, m_j, pr_j, mrho_j = j[:dim], j[dim], j[dim + 1], j[dim + 2]
+        pterm = m_j * ((p_i / rho_i**2)[:, None] + pr_j) * g.gs
+        visc = mrho_j * (two_mu / rho_i)[:, None] * g.gs * g.r2 / (g.r2 + eta2)
+        acc = jnp.stack([_sum_k(visc * (v_i[:, a][:, None] - v_j[a]) - pterm * g.dr[a]) for a in range(dim)], -1)
+        if shift_volume is None:
+            return acc
+        vs = j[dim + 3] * g.gs
+        return acc, jnp.stack([_sum_k(vs * g.dr[a]) for a in range(dim)], -1)
+
+    cols = components(v_visc) + (mass, p / rho**2, mass / rho) + extra
+    return pair_pass(pairs, fn, (v_visc[rows], rho[rows], p[rows]), cols)

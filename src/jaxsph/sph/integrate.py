@@ -37,8 +37,8 @@ import jax.numpy as jnp
 from jaxsph.sph import neighbors
 from jaxsph.sph.boundaries import wall_extrapolation
 from jaxsph.errors import UnstableRunError
-from jaxsph.sph.fluid import (conserve_volume, continuity_rate, momentum_rate, pair_geometry, shifting_displacement,
-                          tait_pressure)
+from jaxsph.sph.fluid import (Pairs, conserve_volume, continuity_rate, momentum_rate, shifting_displacement,
+                              tait_pressure)
 from jaxsph.sph.kernels import get_kernel
 from jaxsph.sph.state import Params, SimState, Static
 
@@ -49,14 +49,29 @@ class Forces(NamedTuple):
     p: jnp.ndarray  # (N,) pressure with the solid pressures filled in
     v_visc: jnp.ndarray  # (N, dim) velocities seen by the viscous term (solids: ghost velocity)
     mass: jnp.ndarray  # (N,) masses used (solids: rho_s dx^d)
+    shift: jnp.ndarray | None = None  # (n_fluid, dim) particle-shifting displacement [m]; None without shifting
+
+
+def fluid_forces(static: Static, pairs: Pairs, v_visc, rho, p, mass, state_mass, params: Params) -> Forces:
+    """Forces from the fluid rows' pass, with the solid rows' state already filled into v_visc, rho,
+    p and mass (``make_terms``' forces); state_mass: the state's masses [kg], for particle shifting."""
+    fl = static.fluid_slice
+    if static.shifting > 0.0:
+        a_f, grad_c = momentum_rate(pairs, fl, v_visc, rho, p, mass, params, shift_volume=state_mass / rho)
+        shift = shifting_displacement(grad_c, params, static)
+    else:
+        a_f, shift = momentum_rate(pairs, fl, v_visc, rho, p, mass, params), None
+    return Forces(acc=jnp.zeros_like(v_visc).at[fl].set(a_f + params.body_force), rho=rho, p=p, v_visc=v_visc,
+                  mass=mass, shift=shift)
 
 
 def make_terms(static: Static):
     """The three pieces of a step, as pure functions of arrays:
 
-    geometry(r, idx, params) -> (fluid-row pairs, wall-row pairs);
+    geometry(r, idx, params) -> (fluid-row pairs, wall-row pairs) (``fluid.Pairs``);
     continuity(geo, v, rho, mass, params) -> d rho / dt of the fluid particles;
-    forces(geo, v, rho, mass, params) -> Forces (walls extrapolated first).
+    forces(geo, v, rho, mass, params) -> Forces (walls extrapolated first; with particle shifting
+    the same pass gives its displacement).
     """
     kernel = get_kernel(static.kernel)
     # "wall" rows here are all solid particles: walls and colloid members alike
@@ -64,8 +79,7 @@ def make_terms(static: Static):
     has_walls = static.n > static.n_fluid
 
     def geometry(r, idx, params):
-        box = jnp.asarray(static.box, r.dtype)
-        rows = lambda s: pair_geometry(r[s], r, idx[s], box, static.cutoff, kernel, params.h, static.dim)
+        rows = lambda s: Pairs(r[s], r, idx[s], tuple(static.box), static.cutoff, kernel, params.h, static.n)
         return rows(fl), (rows(wl) if has_walls else None)
 
     vol0 = static.dx**static.dim
@@ -75,20 +89,19 @@ def make_terms(static: Static):
         return mass.at[wl].set(rho[wl] * vol0) if has_walls else mass
 
     def continuity(geo, v, rho, mass, params):
-        return continuity_rate(fl, v, rho, wall_mass(rho, mass), geo[0], params, static)
+        return continuity_rate(geo[0], fl, v, rho, wall_mass(rho, mass), params, static)
 
     def forces(geo, v, rho, mass, params) -> Forces:
         geo_f, geo_w = geo
         p = tait_pressure(rho, params)
-        v_visc = v
+        v_visc, mass_in = v, mass
         if has_walls:
-            wall = wall_extrapolation(v[wl], v, rho, p, geo_w, params, static, kernel)
+            wall = wall_extrapolation(geo_w, v[wl], v, rho, p, params, static)
             p = p.at[wl].set(wall.p)
             rho = rho.at[wl].set(wall.rho)
             v_visc = v.at[wl].set(wall.v_ghost)
             mass = wall_mass(rho, mass)
-        a_f = momentum_rate(fl, v_visc, rho, p, mass, geo_f, params) + params.body_force
-        return Forces(acc=jnp.zeros_like(v).at[fl].set(a_f), rho=rho, p=p, v_visc=v_visc, mass=mass)
+        return fluid_forces(static, geo_f, v_visc, rho, p, mass, mass_in, params)
 
     return geometry, continuity, forces
 
@@ -111,9 +124,8 @@ def make_step(static: Static):
             rho = rho.at[:nf].set(conserve_volume(P.rho[:nf], rho[:nf], P.mass[:nf]))
         f = forces(geo, v_half, rho, P.mass, params)
         v_new = jnp.where(is_fluid, v_half + 0.5 * dt * f.acc, P.v)
-        if static.shifting > 0.0:
-            shift = shifting_displacement(static.fluid_slice, f.rho, P.mass, geo[0], params, static)
-            r_new = jnp.mod(r_new.at[:nf].add(shift), box)
+        if f.shift is not None:
+            r_new = jnp.mod(r_new.at[:nf].add(f.shift), box)
         P = P._replace(r=r_new, v=v_new, rho=f.rho, acc=f.acc)
         return SimState(particles=P, t=state.t + dt, step=state.step + 1), nbrs
 
