@@ -133,6 +133,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"jaxsph {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout closed early (`jaxsph run ... --dry-run | head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

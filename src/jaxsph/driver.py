@@ -1,8 +1,15 @@
-"""``jaxsph run CONFIG.toml --out FILE.h5 [--resume] [--overwrite] [--quiet]``.
+"""``jaxsph run CONFIG.toml [--out FILE.h5] [--set TABLE.KEY=VALUE] [--dry-run] [--resume] [--overwrite] [--quiet]``.
 
 What a run does:
 
-1. load and validate the config (``jaxsph.config``), build the scene it names;
+0. load and validate the config (``jaxsph.config``; ``--set`` items applied first), then,
+   before anything is built (``jaxsph.resources``): every scene float finite in the run's
+   float type, the estimated memory against MemAvailable, an explicit dt's step count
+   (finite, an int32, resolvable by the float time), the output folder (exists, writable, free
+   disk) and the lock ``FILE.h5.lock`` (a second run on the same output is refused; a lock
+   left by a killed run is taken over). ``--dry-run`` prints the estimate and the resolved
+   config and stops. Without ``--out`` the output is ``out/<config stem>.h5`` beside the config;
+1. build the scene it names and check its floats and derived scales against the dtype's range;
 2. compute the time-step limits on the initial (primed) state and print them and the chosen
    dt (one line each); dt is then shrunk, if needed, to ``t_end / n_steps`` with
    ``n_steps = ceil(t_end / dt)`` so the run ends exactly at ``t_end``;
@@ -27,7 +34,8 @@ What a run does:
 4. at the end: mark the output complete, rename it to ``FILE.h5``, write ``FILE.xmf`` and
    delete the checkpoint.
 
-``--resume`` continues from ``FILE.ckpt.h5``: the config must resolve to the same values
+``--resume`` continues from ``FILE.ckpt.h5`` (or, when that one is missing or damaged, from
+the spare ``FILE.ckpt.h5.prev``, saying so on stderr; ``jaxsph.checkpoint``): the config must resolve to the same values
 as the checkpoint's, the snapshots written after the checkpoint are dropped from the partial
 file, and the run continues with the checkpoint's dt. Every run rebuilds its neighbour list
 right after writing a checkpoint, from the checkpointed state and with the capacity stored
@@ -108,6 +116,7 @@ def main(args) -> int:
     if force_dt and not args.resume:
         raise ConfigError("--force-dt only goes with --resume; for a new run set time.force_dt = true "
                           "with an explicit time.dt")
+    resources.check_config_floats(cfg)
     est = resources.estimate_run(cfg)
     if args.dry_run:
         for line in est.lines():
@@ -118,6 +127,8 @@ def main(args) -> int:
         return 0
     out = Path(args.out) if args.out is not None else default_output(args.config)
     if args.out is None:
+        resources.check_output_folder(out.parent)
+        resources.check_estimate(est, resources.existing_parent(out.parent))
         out.parent.mkdir(parents=True, exist_ok=True)
     resources.check_output_path(out)
     resources.check_estimate(est, out.parent)
@@ -165,7 +176,13 @@ def _stop_if_signalled():
 
 
 def _build_scene(cfg: RunConfig):
-    return run_scenes()[cfg.scene_name](**cfg.scene_kwargs)
+    """The scene; an overflow while it is built (numpy or Python floats) is a ConfigError."""
+    try:
+        with np.errstate(over="raise"):
+            return run_scenes()[cfg.scene_name](**cfg.scene_kwargs)
+    except (OverflowError, FloatingPointError) as exc:
+        raise ConfigError(f"scene {cfg.scene_name}: a value overflowed while the scene was built "
+                          f"({_one_line(exc)}); lower the scene's values or run in float64") from None
 
 
 class _CoupledRun:

@@ -188,6 +188,28 @@ def check_steps(t_end: float, dt: float, *, itemsize: int = 4) -> int:
     return max(1, math.ceil(ratio * (1.0 - 1e-12)))
 
 
+def check_config_floats(cfg) -> None:
+    """ConfigError for a float of ``[scene]`` (sub-tables included) that is not finite or lies
+    beyond the run's float type; checked before the scene is built, so the builder never sees a
+    value whose square or product overflows Python's floats."""
+    kw = cfg.resolved["scene"]
+    dtype = np.float64 if kw.get("dtype") == "float64" else np.float32
+    top = float(np.finfo(dtype).max)
+
+    def walk(prefix, value):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(f"{prefix}.{k}", v)
+        elif isinstance(value, (list, tuple)):
+            for i, v in enumerate(value):
+                walk(f"{prefix}[{i}]", v)
+        elif isinstance(value, float) and not (math.isfinite(value) and abs(value) <= top):
+            raise ConfigError(f"{prefix}: {value!r} is not a finite {np.dtype(dtype).name} value "
+                              f"(|x| <= {top:.3g})")
+
+    walk("scene", {k: v for k, v in kw.items() if k != "name"})
+
+
 def estimate_run(cfg) -> Estimate:
     """Estimate of a validated ``RunConfig`` (no scene built)."""
     from jaxsph.io import n_snapshots_planned
@@ -197,7 +219,11 @@ def estimate_run(cfg) -> Estimate:
     sizer = SCENE_SIZES.get(cfg.scene_name)
     n = dim = width = memory = None
     if sizer is not None:
-        n, dim = sizer(kw)
+        try:
+            n, dim = sizer(kw)
+        except (ArithmeticError, ValueError, TypeError, KeyError):  # values the builder itself refuses
+            n = None
+    if n is not None:
         width = neighbour_width(kw, dim)
         memory = float(n) * (width * BYTES_PER_SLOT_PER_ITEM * itemsize + HOST_BYTES_PER_PARTICLE_PER_DIM * dim)
     n_steps = n_snap = disk = None
@@ -310,15 +336,21 @@ def check_output_path(final: Path, flag: str = "--out") -> None:
         raise ConfigError(f"{flag} {final}: folder {folder} is not writable")
 
 
+def existing_parent(folder) -> Path:
+    """``folder`` or its nearest parent that exists."""
+    base = Path(folder).absolute()
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    return base
+
+
 def check_output_folder(folder, flag: str = "--out") -> None:
     """ConfigError unless ``folder`` is a writable folder or can be created (its nearest existing
     parent is a writable folder)."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{flag} {folder}: exists and is not a folder")
-    base = folder
-    while not base.exists() and base != base.parent:
-        base = base.parent
+    base = existing_parent(folder)
     if not base.is_dir():
         raise ConfigError(f"{flag} {folder}: {base} is not a folder")
     if not os.access(base, os.W_OK | os.X_OK):

@@ -149,7 +149,8 @@ def add_arguments(parser):
                         help="check the arguments and print what would run (figures, scale, sizes); run nothing")
 
 
-def _dry_run(args) -> int:
+def _checked(args):
+    """The arguments checked before anything runs or is written: (figure names, Scale, params)."""
     names = resolve(args.figure)
     if args.scale not in SCALES:
         raise ConfigError(f"--scale: {args.scale!r} unknown; allowed: {', '.join(SCALES)}")
@@ -158,27 +159,33 @@ def _dry_run(args) -> int:
     if args.roller_resolution is not None and args.roller_resolution not in ROLLER_FRICTION:
         raise ConfigError(f"--roller-resolution {args.roller_resolution!r}: allowed: "
                           f"{', '.join(map(str, ROLLER_FRICTION))}")
-    sc = SCALES[args.scale]
-    n_radius = args.roller_resolution or sc.roller_n_radius
-    print(f"jaxsph reproduce {args.figure}: would run {', '.join(names)} at the {args.scale} scale, seed {args.seed}, "
-          f"into {args.out or default_output(args.figure)}")
-    print(f"  reduced rollers: {sc.rollers_n} over {sc.rollers_periods} periods ({sc.steps_per_period} steps each); "
-          f"spinners: {sc.spinners_n} over {sc.spinners_periods} periods; full-model roller: {n_radius} SPH "
-          f"spacings per radius over {sc.roller_periods:g} periods")
+    params = None
     if args.params is not None:
-        p = sweep.load_config(args.params)
-        if p.kind != "rollers":
-            raise ConfigError(f"--params {args.params}: model.kind is {p.kind!r}; the override is for the reduced "
-                              "rollers (kind = \"rollers\")")
-        print(f"  reduced rollers' parameters from {args.params}: {p}")
-    return 0
+        params = sweep.load_config(args.params)
+        if params.kind != "rollers":
+            raise ConfigError(f"--params {args.params}: model.kind is {params.kind!r}; the override is for the "
+                              "reduced rollers (kind = \"rollers\")")
+    return names, SCALES[args.scale], params
 
 
 def main(args) -> int:
     """``jaxsph reproduce``: run, write the report, print its table rows."""
+    names, sc, params = _checked(args)
     if args.dry_run:
-        return _dry_run(args)
-    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=not args.quiet,
+        n_radius = args.roller_resolution or sc.roller_n_radius
+        print(f"jaxsph reproduce {args.figure}: would run {', '.join(names)} at the {args.scale} scale, seed "
+              f"{args.seed}, into {args.out or default_output(args.figure)}")
+        print(f"  reduced rollers: {sc.rollers_n} over {sc.rollers_periods} periods ({sc.steps_per_period} steps "
+              f"each); spinners: {sc.spinners_n} over {sc.spinners_periods} periods; full-model roller: "
+              f"{n_radius} SPH spacings per radius over {sc.roller_periods:g} periods")
+        if params is not None:
+            print(f"  reduced rollers' parameters from {args.params}: {params}")
+        return 0
+    from jaxsph import resources
+
+    resources.check_output_folder(args.out or default_output(args.figure))
+    progress = not getattr(args, "quiet", False)
+    path = reproduce(args.figure, args.scale, args.out, args.seed, params=args.params, progress=progress,
                      roller_resolution=args.roller_resolution)
     print(f"jaxsph reproduce {args.figure}: wrote {path}")
     with open(path, encoding="utf-8") as fh:
