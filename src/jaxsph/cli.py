@@ -30,13 +30,12 @@ DESCRIPTION = "Differentiable SPH simulator of magnetic colloidal rollers and sp
 X64_HELP = "run in float64 (default float32)"
 QUIET_HELP = "no progress bar and no information lines (results and errors are still printed)"
 EPILOG = "Each command's own options and an example: jaxsph COMMAND --help."
-EXAMPLES = {
+EXAMPLES = {  # the epilog of each subcommand's help (piv writes its own examples)
     "run": "jaxsph run examples/taylor_green_2d.toml --out tg.h5 --set time.t_end=0.1",
     "validate": "jaxsph validate couette --set n=12",
     "calibrate": "jaxsph calibrate calibrate/rollers_vortex.toml --out fit/",
     "sweep": "jaxsph sweep calibrate/sweep_rollers.toml --grid f=10,20 --grid H0=25,50",
     "reproduce": "jaxsph reproduce fig7 --scale small",
-    "piv": "jaxsph piv inspect exp1_*.txt",
     "export": "jaxsph export run.h5 --to vtu",
 }
 

@@ -91,9 +91,10 @@ def _hydrostatic(kw):
 
 
 def _rotating_sphere(kw):
+    """Fluid and wall fill a ball of radius outer_ratio a + the wall layers (one spacing added)."""
     d, nr, nl = kw.get("dim", 2), kw["n_radius"], _layers(kw)
-    half = math.ceil(kw["outer_ratio"] * nr) + nl + math.ceil(2 * _support(kw) * _h_over_dx(kw))
-    return (2 * half) ** d, d
+    r = kw["outer_ratio"] * nr + nl + 1
+    return int(math.ceil((math.pi * r**2) if d == 2 else (4.0 / 3.0 * math.pi * r**3))), d
 
 
 def _slab(nx, ny, nz, kw):
