@@ -132,6 +132,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"jaxsph {args.command}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError as exc:  # numpy's "Unable to allocate ..." past the estimates
+        print(f"jaxsph {args.command}: error: out of memory ({' '.join(str(exc).split())[:200]}); lower the "
+              f"problem size (--dry-run shows the estimate)", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # stdout closed early (`jaxsph run ... --dry-run | head`): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

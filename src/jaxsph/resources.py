@@ -7,6 +7,7 @@
   output folder.
 * ``check_steps``: a step count ``t_end / dt`` that is finite, fits the int32 step counter and
   that the time accumulator of the run's float type can still resolve (t + dt > t up to t_end).
+* ``check_sweep_memory``: the same for a ``jaxsph sweep`` batch of reduced-model runs.
 * ``check_scene_range``: every float of the built scene finite in its dtype, and the derived
   scales (sound speed over smoothing length, pressure scale rho0 c0^2, kinetic pressure
   rho0 |v|^2) well inside the dtype's range.
@@ -279,6 +280,23 @@ def check_output_disk(n_particles: int, dim: int, itemsize: int, n_snapshots: in
         raise ConfigError(f"output: {n_snapshots:,} snapshots of {n_particles:,} particles need ~{_fmt_bytes(need)}, "
                           f"{_fmt_bytes(free)} free in {folder}: raise output.snapshot_every, lower time.t_end "
                           "or write elsewhere")
+
+
+# the reduced model's pair terms: ~30 floats per colloid pair and grid point (jaxsph.reduced.pairs);
+# a recorded frame: position, velocity, moment, spin, ... ~12 floats per colloid
+SWEEP_PAIR_FLOATS = 30
+SWEEP_FRAME_FLOATS = 12
+
+
+def check_sweep_memory(n: int, points: int, steps: int, itemsize: int = 4) -> float:
+    """Memory [bytes] of ``points`` grid points run at once (one batch) of ``n`` colloids over
+    ``steps`` steps (every step recorded: an upper bound); ConfigError beyond MemAvailable."""
+    need = float(points) * (float(n) ** 2 * SWEEP_PAIR_FLOATS + float(steps) * n * SWEEP_FRAME_FLOATS) * itemsize
+    mem = available_memory()
+    if mem is not None and need > mem:
+        raise ConfigError(f"sweep: {points} grid points of {_fmt_count(n)} colloids at once need ~{_fmt_bytes(need)} "
+                          f"of memory, {_fmt_bytes(mem)} available: lower model.n, time.n_periods or --batch-size")
+    return need
 
 
 # --------------------------------------------------------------------------- float range

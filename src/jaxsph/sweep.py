@@ -385,6 +385,16 @@ def add_arguments(parser):
                         help="print the grid, the step counts and the resolved settings; run nothing")
 
 
+def _check_finite(params, state0) -> None:
+    """ConfigError when a parameter or initial value overflowed the model's float type."""
+    for tree, what in ((params, "params"), (state0, "initial state")):
+        for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+            arr = np.asarray(leaf)
+            if arr.dtype.kind == "f" and arr.size and not np.all(np.isfinite(arr)):
+                raise ConfigError(f"{what}{jax.tree_util.keystr(path)}: not finite in {arr.dtype} (a value beyond "
+                                  f"{np.finfo(arr.dtype).max:.3g}); lower it, or run with --x64")
+
+
 def default_output(config_path) -> str:
     """``out/<config stem>`` in the config file's folder."""
     p = Path(config_path)
@@ -407,8 +417,16 @@ def main(args) -> int:
         print(f"settings: {cfg}")
         return 0
     resources.check_output_folder(out)
+    points = min(args.batch_size or len(cfg.f) * len(cfg.H0), len(cfg.f) * len(cfg.H0))
+    resources.check_sweep_memory(cfg.n, points, cfg.n_periods * cfg.steps_per_period)
     quiet = getattr(args, "quiet", False)
     s0, base, static = build_model(cfg)
+    _check_finite(base, s0)
+    sub_steps = static.n_sub * cfg.steps_per_period * cfg.n_periods
+    if sub_steps > resources.MAX_STEPS:
+        raise ConfigError(f"time: the grid's fastest rotation needs n_sub = {static.n_sub:.3g} sub-steps per step, "
+                          f"{sub_steps:.3g} in all (more than {resources.MAX_STEPS:,}); lower params.moment or the "
+                          "largest grid.H0, or raise time.steps_per_period")
     n_window = cfg.window_periods * cfg.steps_per_period // static.every
     t0 = time.perf_counter()
     metrics = run_sweep(s0, base, static, cfg.f, cfg.H0, n_window=n_window, batch_size=args.batch_size)

@@ -105,6 +105,8 @@ RUN_CASES = [
 
 SWEEP_CASES = [
     ("sweep-n-zero", _edit(SWEEP, "n = 8", "n = 0"), [], "model.n"),
+    ("sweep-n-1e5-memory", _edit(SWEEP, "n = 8", "n = 100000"), [], "lower model.n"),
+    ("sweep-moment-1e40-emu", _edit(SWEEP, '"2e-5 emu"', '"1e40 emu"'), [], "n_sub"),
     ("sweep-kind-unknown", _edit(SWEEP, '"rollers"', '"swimmers"'), [], "model.kind"),
     ("sweep-radius-unit", _edit(SWEEP, '"60 um"', '"60 parsec"'), [], "params.radius"),
     ("sweep-radius-negative", _edit(SWEEP, '"60 um"', '"-60 um"'), [], "params.radius"),
