@@ -163,7 +163,8 @@ def test_resume_refuses_a_changed_colloid_setup(tmp_path, monkeypatch, capsys):
     assert len(err.splitlines()) == 1 and "colloid bodies or external drive" in err
     with h5py.File(tmp_path / "o.h5.partial", "r") as f:  # the setup is in the output too
         assert "setup/bodies/mass" in f and "setup/external/b0" in f
-        assert f["colloids/force"].attrs["units"] == "N/m" and f["colloids/orient"].attrs["units"] == "rad"
+        # 2D force per unit length, in the nondimensional scene's units
+        assert f["colloids/force"].attrs["units"] == "M/T^2" and f["colloids/orient"].attrs["units"] == "rad"
 
 
 def test_resume_with_force_dt_goes_past_an_in_run_limit(tmp_path, monkeypatch, capsys):
