@@ -50,9 +50,18 @@ def grid_average(pos, vel, gx, gy, width):
     dy = gy[:, None, None] - pos[None, None, :, 1]  # (ny, 1, N)
     k = jnp.exp(-0.5 * (dx**2 + dy**2) / width**2)  # (ny, nx, N)
     w = k.sum(-1)
-    u = (k * vel[:, 0]).sum(-1) / (w + _TINY)
-    v = (k * vel[:, 1]).sum(-1) / (w + _TINY)
-    return u, v, w
+    return _safe_ratio((k * vel[:, 0]).sum(-1), w), _safe_ratio((k * vel[:, 1]).sum(-1), w), w
+
+
+_W_MIN = 1e-12  # kernel weight below which a node counts as unobserved (no particle within ~7 widths)
+
+
+def _safe_ratio(num, w):
+    """num / w where w > _W_MIN, else 0, with finite gradients everywhere: a node whose weight
+    underflows (float32: exp(-d^2 / 2 width^2) < 1e-38 for d > 13 widths) would otherwise
+    give 0/0 in the derivative of the quotient and a NaN gradient even where it is masked."""
+    ok = w > _W_MIN
+    return jnp.where(ok, num / jnp.where(ok, w, 1.0), 0.0)
 
 
 def bin_average(pos, vel, gx, gy):
@@ -78,7 +87,7 @@ def bin_average(pos, vel, gx, gy):
 def time_average_grid(u, v, w):
     """Weight-averaged field over frames: inputs (T, ny, nx); returns (u, v, w_total)."""
     wt = w.sum(0)
-    return (w * u).sum(0) / (wt + _TINY), (w * v).sum(0) / (wt + _TINY), wt
+    return _safe_ratio((w * u).sum(0), wt), _safe_ratio((w * v).sum(0), wt), wt
 
 
 def azimuthal_velocity(pos, vel, centre):

@@ -43,10 +43,11 @@ import math
 from pathlib import Path
 
 from jaxsph import reduced, units
+from jaxsph.analysis import piv
 from jaxsph import schema as S
 from jaxsph.calibration.fit import METHODS, TRANSFORMS, ParamSpec
 from jaxsph.calibration.track import DATA_KINDS, TRACK_FITTABLE, TRACK_UNITS, lone_roller_scene
-from jaxsph.errors import ConfigError
+from jaxsph.errors import ConfigError, InputError
 
 FITTABLE = ("alpha_s", "alpha_t", "alpha_r", "kappa", "noise")
 PARAM_UNITS = {"alpha_s": "-", "alpha_t": "N s/m", "alpha_r": "N m s", "kappa": "N/m",
@@ -123,18 +124,43 @@ WINDOWS = S.Table("windows", (
     S.Key("checkpoint", "bool", True, "jax.checkpoint per field period"),
 ), doc="Observation windows (not with data.kind = `track`).")
 DATA = S.Table("data", (
-    S.Key("path", "str", S.REQUIRED, "data file, relative to the campaign file"),
+    S.Key("path", "str", S.REQUIRED, "data file, relative to the campaign file; kind = `field`: also a glob "
+          "(`\"piv/exp_*.txt\"`, sorted naturally) or an array of files and globs (docs/piv.md)"),
     S.Key("kind", "choice", "profile", "what the file holds", choices=tuple(DATA_KINDS)),
     S.Key("radial_path", "str", "", "radial-velocity profile (kind = `profile`)"),
     S.Key("speed_path", "str", "", "mean-speed profile (kind = `profile`)"),
-    S.Key("length_unit", "str", "", "length unit of a file without units"),
-    S.Key("velocity_unit", "str", "", "velocity unit of a file without units"),
+    S.Key("length_unit", "str", "", "length unit of a file without units (`m`, `mm`, `um`, `px`)"),
+    S.Key("velocity_unit", "str", "", "velocity unit of a file without units (`m/s`, `mm/s`, `px/frame`, ...)"),
     S.Key("r_min", "length", 0.0, "profile rows kept from", low=0.0),
     S.Key("r_max", "length", math.inf, "profile rows kept up to", low=0.0, high=math.inf),
     S.Key("phi_R", "float", None, "measured rotational order (signed; needs phi_R_sigma)", low=-1.0,
           high=1.0),
     S.Key("phi_R_sigma", "float", None, "uncertainty of phi_R", low=0.0, open_low=True),
+    S.Key("format", "choice", "auto", "PIV file format (kind = `field`; auto: detected per file)",
+          choices=tuple(piv.FORMATS)),
+    S.Key("m_per_px", "float", None, "image scale of pixel units (kind = `field`)", low=0.0, open_low=True,
+          unit="m/px"),
+    S.Key("dt_frame", "time", None, "time between PIV frames: px/frame units and the frame times of a series "
+          "(kind = `field`; or fps)", low=0.0, open_low=True),
+    S.Key("fps", "float", None, "frames per second, 1 / dt_frame (kind = `field`)", low=0.0, open_low=True,
+          unit="1/s"),
+    S.Key("y_axis", "choice", "auto", "y direction of the file's coordinates; `down` (image rows, PIVlab's "
+          "default) is turned up on reading, keeping the rotation sense; auto: the format's default "
+          "(kind = `field`)", choices=tuple(piv.Y_AXES)),
+    S.Key("centre", "floats", "find", "vortex centre [x, y] in the file's own coordinates and length unit, "
+          "the origin of the observed field; `find`: located from the vorticity (kind = `field`)",
+          accept=("find",)),
+    S.Key("accept_interpolated", "bool", False, "keep vectors the PIV tool interpolated or replaced "
+          "(kind = `field`)"),
+    S.Key("stage", "choice", "auto", "PIVlab .mat stage (auto: smoothed, else filtered, else original)",
+          choices=("auto",) + piv.pivlab.STAGES),
+    S.Key("snr_min", "float", None, "MatPIV: vectors with a lower signal-to-noise ratio `snr` are invalid",
+          low=0.0),
+    S.Key("pkh_min", "float", None, "MatPIV: vectors with a lower correlation peak height `pkh` are invalid",
+          low=0.0),
 ), required=True, doc="The measured data.")
+FIELD_ONLY = ("format", "m_per_px", "dt_frame", "fps", "y_axis", "centre", "accept_interpolated", "stage",
+              "snr_min", "pkh_min")
 OBSERVABLE = S.Table("observable", (
     S.Key("width", "length", 50e-6, "radial soft-bin / kernel width", low=0.0, open_low=True),
     S.Key("reduce", "choice", "mean_prediction", "average the windows' predictions or their losses",
@@ -224,6 +250,7 @@ def load_campaign(path, out_dir=None, *, require_data=True, overrides=()) -> Cam
     """
     path = Path(path)
     raw, text = S.read_toml(path, "campaign", overrides)  # overrides: --set TABLE.KEY=VALUE items
+    files = _take_path_list(raw)
     doc = S.check_document(raw, TABLES, top_keys=TOP_KEYS)
     name = doc["name"] if doc["name"] is not None else path.stem
     res = {t: doc[t] for t in ("windows", "data", "observable", "fit", "output")}
@@ -233,14 +260,7 @@ def load_campaign(path, out_dir=None, *, require_data=True, overrides=()) -> Cam
             if table in raw:
                 raise ConfigError(f"{table}: not used by data.kind = 'track' (one lone-roller run from the "
                                   "scene's start, observed on the data's sample intervals); remove it")
-    for key in ("path", "radial_path", "speed_path"):
-        if key != "path" and not res["data"][key]:
-            res["data"][key] = None
-            continue
-        data_path = (path.parent / res["data"][key]).resolve()
-        if require_data and not data_path.is_file():
-            raise ConfigError(f"data.{key}: file {res['data'][key]!r} not found (looked in {path.parent})")
-        res["data"][key] = data_path
+    _check_data(res["data"], raw.get("data", {}), files, path, require_data)
     if res["data"]["kind"] != "profile" and (res["data"]["radial_path"] or res["data"]["speed_path"]):
         raise ConfigError("data.radial_path/speed_path: only for kind = 'profile'")
     phi, phi_sig = res["data"]["phi_R"], res["data"]["phi_R_sigma"]
@@ -298,3 +318,51 @@ def _check_track_model(model):
     if tilt is not None and not 0 < tilt < 180:
         raise ConfigError(f"model.tilt: must lie strictly between 0 and 180 degrees (the field exerts no "
                           f"torque on a moment along z), got {tilt}")
+
+
+def _take_path_list(raw):
+    """data.path as an array (kind = "field": files and globs) taken out for the schema check,
+    which sees its first entry; returns the array or None."""
+    data = raw.get("data")
+    if not isinstance(data, dict) or not isinstance(data.get("path"), list):
+        return None
+    items = data["path"]
+    if not items or not all(isinstance(i, str) and i for i in items):
+        raise ConfigError(f"data.path: must be a file name, a glob or a non-empty array of them, got {items!r}")
+    data["path"] = items[0]
+    return items
+
+
+def _check_data(data, given, files, path, require_data):
+    """Resolve the data files (relative to the campaign file) and the field-only keys."""
+    field = data["kind"] == "field"
+    if not field:
+        extra = [k for k in FIELD_ONLY if k in given]
+        if extra or files is not None:
+            key = extra[0] if extra else "path"
+            raise ConfigError(f"data.{key}: only for kind = 'field' (PIV vector fields)"
+                              + ("; give one file" if key == "path" else ""))
+    centre = data["centre"]
+    if field and centre != "find" and len(centre) != 2:
+        raise ConfigError(f"data.centre: must be [x, y] (two numbers, the file's length unit) or \"find\", "
+                          f"got {centre!r}")
+    if data["dt_frame"] is not None and data["fps"] is not None:
+        raise ConfigError("data.dt_frame / data.fps: give one of them (dt_frame = 1 / fps)")
+    for key in ("path", "radial_path", "speed_path"):
+        if key != "path" and not data[key]:
+            data[key] = None
+            continue
+        if key == "path" and field:
+            items = files if files is not None else [data["path"]]
+            resolved = [str((path.parent / i).resolve()) if not Path(i).is_absolute() else i for i in items]
+            if require_data:
+                try:
+                    piv.expand_paths(resolved)
+                except InputError as exc:
+                    raise ConfigError(f"data.path: {exc} (looked in {path.parent})") from None
+            data[key] = resolved if files is not None or any(c in items[0] for c in "*?[") else Path(resolved[0])
+            continue
+        data_path = (path.parent / data[key]).resolve()
+        if require_data and not data_path.is_file():
+            raise ConfigError(f"data.{key}: file {data[key]!r} not found (looked in {path.parent})")
+        data[key] = data_path

@@ -41,6 +41,7 @@ from jaxsph import reduced
 from jaxsph.analysis import observables
 from jaxsph.analysis import observe as ob
 from jaxsph.analysis import piv
+from jaxsph.analysis.piv import profile as piv_profile
 from jaxsph.calibration.fit import weighted_residuals
 from jaxsph.errors import ConfigError
 
@@ -130,7 +131,7 @@ class Forward:
         if self.kind == "profile":
             out = jnp.concatenate([ob.particle_profile(r, v, self.r_eval[c], self.width, component=c)[0]
                                    for c in COMPONENTS if c in self.r_eval])
-        else:  # PIV-grid field about the colloids' centre of mass of each frame
+        else:  # PIV grid (relative to the vortex centre) about each frame's colloid centre of mass
             cm = r.mean(axis=1, keepdims=True)
             u, vv, wgt = jax.vmap(lambda p, q: ob.grid_average(p, q, self.gx, self.gy, self.width))(r - cm, v)
             ut, vt, _ = ob.time_average_grid(u, vv, wgt)
@@ -167,12 +168,31 @@ def data_vectors(camp: Campaign, data):
     return target, sig, mask
 
 
+def centred_field(field, centre, *, m_per_px=None):
+    """The field with its grid relative to the vortex centre (meta["centre"]: the centre [m]
+    in the read field's coordinates, y up).
+
+    centre: "find" (``observe.find_vortex_centre``; an InputError when the field has no
+    rotation) or (x, y) in the file's own coordinates and length unit
+    (``piv.profile.centre_from_file``).
+    """
+    if isinstance(centre, str):
+        xc, yc, _ = ob.find_vortex_centre(field)
+    else:
+        xc, yc = piv_profile.centre_from_file(field, centre, m_per_px)
+    return field._replace(x=field.x - xc, y=field.y - yc, meta={**field.meta, "centre": (float(xc), float(yc))})
+
+
 def load_data(camp: Campaign):
     """Profiles {component: RadialProfile} (kind profile) or a PIVField (kind field)."""
     d = camp.data
     units = {k: d[k] for k in ("length_unit", "velocity_unit") if d[k]}
     if d["kind"] == "field":
-        return piv.read_field(d["path"], **units)
+        return centred_field(piv.read_field(
+            d["path"], format=d["format"], y_axis=d["y_axis"], m_per_px=d["m_per_px"], dt_frame=d["dt_frame"],
+            fps=d["fps"], accept_interpolated=d["accept_interpolated"],
+            stage=None if d["stage"] == "auto" else d["stage"], snr_min=d["snr_min"], pkh_min=d["pkh_min"],
+            **units), d["centre"], m_per_px=d["m_per_px"])
     out = {}
     for comp, key in zip(COMPONENTS, ("path", "radial_path", "speed_path")):
         if d[key] is None:

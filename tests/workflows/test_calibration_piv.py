@@ -1,0 +1,171 @@
+"""Calibrating from PIV exports: one synthetic field written in every format, each calibrated.
+
+The field: a tiny reduced-rollers run at alpha_s = 0.3, kernel-averaged onto a 0.2 mm PIV
+grid (``observe.grid_average``), one frame, nodes with no roller near masked. It is placed in
+an image (pixel scale 12.5 um/px, 0.05 s between frames, the centre of mass at a known
+pixel) and written by the writers of examples/piv/make_examples.py in each tool's layout and
+convention (PIVlab's y down, OpenPIV's px and px/frame, DaVis's mm and m/s, ...), with 17
+significant digits where the format is text. Each file is calibrated through ``jaxsph
+calibrate`` in-process (a tiny campaign: 12 rollers, one window of one field period, three
+Adam steps for alpha_s from 0.42) with the centre given in the file's own coordinates. Pass
+criterion: every format's fitted alpha_s equals the OpenPIV one within 1e-3 relative (the
+fields agree to ~1e-15, so any reader that misplaces, misorients, misscales or misvalidates
+a vector changes the fit far more).
+"""
+
+import importlib.util
+import textwrap
+from pathlib import Path
+
+import h5py
+import jax
+import numpy as np
+import pytest
+
+from jaxsph import cli, reduced
+from jaxsph.analysis import observe
+
+ROOT = Path(__file__).resolve().parents[2]
+_spec = importlib.util.spec_from_file_location("piv_examples", ROOT / "examples" / "piv" / "make_examples.py")
+EX = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(EX)
+
+MODEL = dict(n=12, disc_radius=1.2e-3, seed=0, steps_per_period=10, n_sub=2)
+CENTRE_PX = (104.0, 88.0)  # the colloids' centre of mass in the image (y up) [px]
+
+
+def model_field():
+    """The example dict (px, px/frame, y up) of one model frame about its centre of mass."""
+    s0, p, st = reduced.rollers_scene(MODEL["n"], disc_radius=MODEL["disc_radius"], seed=0, alpha_s=0.3,
+                                      steps_per_period=MODEL["steps_per_period"], n_sub=MODEL["n_sub"],
+                                      n_periods=1, record_every=MODEL["steps_per_period"])
+    _, traj = reduced.simulate_jit(s0, p, st)
+    r, v = np.asarray(traj.r[-1], float), np.asarray(traj.v[-1], float)
+    x_px = EX.STEP / 2 + EX.STEP * np.arange(EX.NX)
+    y_px = EX.STEP / 2 + EX.STEP * np.arange(EX.NY)
+    gx = (x_px - CENTRE_PX[0]) * EX.M_PER_PX
+    gy = (y_px - CENTRE_PX[1]) * EX.M_PER_PX
+    u, vv, w = (np.asarray(a, float) for a in observe.grid_average(r - r.mean(0), v, gx, gy, 2e-4))
+    X, Y = np.meshgrid(x_px, y_px)
+    to_px = EX.DT / EX.M_PER_PX
+    mask = (w < 0.05).astype(int)[None]
+    U, V = np.where(mask == 1, 0.0, u[None] * to_px), np.where(mask == 1, 0.0, vv[None] * to_px)
+    return {"X": X, "Y": Y, "U": U, "V": V, "flags": np.zeros_like(mask), "mask": mask}
+
+
+CAMPAIGN = """
+name = "piv_twin"
+[model]
+n = {n}
+disc_radius = {disc_radius}
+seed = {seed}
+steps_per_period = {steps_per_period}
+n_sub = {n_sub}
+[windows]
+starts = "seeds"
+spinup_periods = 0
+n_windows = 1
+relax_periods = 0
+observe_periods = 1
+checkpoint = false
+[data]
+kind = "field"
+{data}
+[observable]
+width = 3e-4
+frames_per_period = 1
+[fit]
+method = "adam"
+steps = 3
+learning_rate = 0.02
+gtol = 1e-12
+[params.alpha_s]
+init = 0.42
+transform = "bounded"
+lower = 0.01
+upper = 1.0
+"""
+
+PX = 'm_per_px = 12.5e-6\ndt_frame = 0.05'
+CX, CY = CENTRE_PX
+CY_DOWN = EX.H_PX - CY  # the same point in image coordinates (y down)
+MM = EX.M_PER_PX * 1e3
+
+
+def _formats(f, d):
+    """{name: [data] lines} after writing the field in each format into folder d."""
+    hi = "%.17g"
+    EX.write_openpiv(d / "openpiv_exp1.txt", f, fmt="%.17e")
+    EX.write_openpiv(d / "openpiv_old.txt", f, old=True, fmt="%.17e")
+    EX.write_pivlab_ascii(d / "pivlab.txt", f, fmt=hi)
+    EX.write_pivlab_ascii(d / "pivlab_px.txt", f, calibrated=False, header=False, info=False,
+                          derivatives=False, fmt=hi)
+    EX.write_pivlab_mat(d / "pivlab_all.mat", f)
+    EX.write_pivlab_mat(d / "pivlab_current.mat", f, current_frame=0)
+    EX.write_pivlab_session(d / "pivlab_session.mat", f)
+    EX.write_matpiv(d / "matpiv.mat", f)
+    EX.write_matpiv(d / "matpiv73.mat", f, v73=True)
+    EX.write_davis_txt(d / "davis.txt", f, fmt=hi)
+    EX.write_davis_csv(d / "davis10.csv", f, fmt=hi)
+    EX.write_tecplot(d / "davis.dat", f, fmt=hi)
+    down_m = f"centre = [{CX * EX.M_PER_PX!r}, {CY_DOWN * EX.M_PER_PX!r}]"
+    up_m = f"centre = [{CX * EX.M_PER_PX!r}, {CY * EX.M_PER_PX!r}]"
+    up_mm = f"centre = [{CX * MM!r}, {CY * MM!r}]"
+    cases = {
+        "openpiv": f'path = "openpiv_exp*.txt"\n{PX}\ncentre = [{CX}, {CY}]',
+        "openpiv_old": f'path = ["openpiv_old.txt"]\n{PX}\ncentre = [{CX}, {CY}]',
+        "pivlab_ascii": f'path = "pivlab.txt"\n{down_m}',
+        "pivlab_ascii_px": f'path = "pivlab_px.txt"\nformat = "pivlab"\nlength_unit = "px"\n'
+                           f'velocity_unit = "px/frame"\n{PX}\ncentre = [{CX}, {CY_DOWN}]',
+        "pivlab_mat": f'path = "pivlab_all.mat"\n{down_m}',
+        "pivlab_current": f'path = "pivlab_current.mat"\n{down_m}',
+        "pivlab_session": f'path = "pivlab_session.mat"\n{down_m}',
+        "matpiv": f'path = "matpiv.mat"\nlength_unit = "m"\nvelocity_unit = "m/s"\n{up_m}',
+        "matpiv_v73": f'path = "matpiv73.mat"\nformat = "matpiv"\nlength_unit = "m"\nvelocity_unit = "m/s"\n{up_m}',
+        "davis_txt": f'path = "davis.txt"\n{up_mm}',
+        "davis_csv": f'path = "davis10.csv"\n{up_mm}',
+        "tecplot": f'path = "davis.dat"\n{up_mm}',
+    }
+    try:
+        import lvpyio  # noqa: F401  (optional: pip install jaxsph[davis])
+        EX.write_vc7(d / "davis.vc7", f)
+        cases["davis_vc7"] = f'path = "davis.vc7"\n{up_mm}'
+    except ImportError:
+        pass
+    return cases
+
+
+def _calibrate(tmp_path, capsys, names=None):
+    """{format: fitted alpha_s} of the formats ``names`` (default: all)."""
+    cases = _formats(model_field(), tmp_path)
+    fitted = {}
+    for name, data in cases.items():
+        if names is not None and name not in names:
+            continue
+        toml = tmp_path / f"{name}.toml"
+        toml.write_text(textwrap.dedent(CAMPAIGN).format(data=data, **MODEL))
+        out = tmp_path / f"out_{name}"
+        rc = cli.main(["calibrate", str(toml), "--out", str(out), "--no-progress"])
+        err = capsys.readouterr().err
+        assert rc == 0, (name, err)
+        with h5py.File(out / "result.h5", "r") as h:
+            names_ = [n.decode() if isinstance(n, bytes) else str(n) for n in h["names"][()]]
+            fitted[name] = float(h["values"][()][names_.index("alpha_s")])
+    ref = fitted["openpiv"]
+    assert abs(ref - 0.42) > 3e-3, fitted  # the fit moved: the comparison means something
+    for name, val in fitted.items():
+        assert val == pytest.approx(ref, rel=1e-3), (name, fitted)
+        assert val - 0.42 == pytest.approx(ref - 0.42, rel=1e-2), (name, fitted)  # and by the same step
+    return fitted
+
+
+def test_three_formats_calibrate_to_the_same_value(tmp_path, capsys):
+    """OpenPIV (px, y up, a glob), PIVlab .mat (m, y down), DaVis CSV (mm, decimal commas)."""
+    fitted = _calibrate(tmp_path, capsys, names=("openpiv", "pivlab_mat", "davis_csv"))
+    assert len(fitted) == 3
+
+
+@pytest.mark.slow
+def test_every_format_calibrates_to_the_same_value(tmp_path, capsys):
+    fitted = _calibrate(tmp_path, capsys)
+    assert len(fitted) >= 12
