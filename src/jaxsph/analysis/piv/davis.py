@@ -108,8 +108,8 @@ def read_vc7(path, *, length_unit=None, velocity_unit=None, m_per_px=None, dt_fr
         xs = ((np.arange(nx) + 0.5) * gr.x * sc.x.slope + sc.x.offset) * lf
         ys = ((np.arange(ny) + 0.5) * gr.y * sc.y.slope + sc.y.offset) * lf
         arr = fr.as_masked_array()
-        valid = ~np.ma.getmaskarray(arr)
-        valid = valid["u"] & valid["v"] if valid.dtype.names else valid
+        masked = np.ma.getmaskarray(arr)
+        valid = ~(masked["u"] | masked["v"])
         interp = np.isin(np.asarray(fr.active_choice[0]), (4, 5))
         u, v = np.asarray(arr["u"].filled(np.nan), float), np.asarray(arr["v"].filled(np.nan), float)
         if ys.size > 1 and ys[1] < ys[0]:  # rows from the top: reverse for ascending y
