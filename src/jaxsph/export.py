@@ -45,7 +45,7 @@ def add_arguments(parser) -> None:
                         help="vtu (ParaView/VTK, with a .pvd time series) or csv")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="output folder (default: RUN_vtu or RUN_csv beside RUN.h5)")
-    parser.epilog = "example: jaxsph export out/taylor_green_2d.h5 --to vtu"
+    parser.epilog = "example: jaxsph export examples/out/taylor_green_2d.h5 --to vtu"
 
 
 def grids(path) -> dict:
