@@ -158,6 +158,8 @@ def test_resume_refuses_a_changed_colloid_setup(tmp_path, monkeypatch, capsys):
         assert len(extra["colloid_setup_sha256"]) == 64
         extra["colloid_setup_sha256"] = "0" * 64
         f.attrs["extra_json"] = json.dumps(extra)
+        # a consistent checkpoint of another setup, not a damaged one (that would resume from the spare)
+        f.attrs["sha256"] = jck._attrs_sha256(f.attrs)
     assert cli.main(["run", str(cfg), "--out", str(tmp_path / "o.h5"), "--resume", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "colloid bodies or external drive" in err
