@@ -165,10 +165,12 @@ def _v73_put(f, group, name, val, refs, counter):
     if isinstance(val, np.ndarray) and val.dtype == object:
         rs = np.empty(val.shape, dtype=h5py.ref_dtype)
         for idx in np.ndindex(val.shape):
-            nm = f"r{counter[0]}"
-            counter[0] += 1
-            _v73_put(f, refs, nm, val[idx], refs, counter)
-            rs[idx] = refs[nm].ref
+            item = val[idx]
+            if id(item) not in counter:  # one dataset per distinct object (MATLAB shares them too)
+                nm = f"r{len(counter)}"
+                _v73_put(f, refs, nm, item, refs, counter)
+                counter[id(item)] = refs[nm].ref
+            rs[idx] = counter[id(item)]
         ds = group.create_dataset(name, data=rs.T)
         ds.attrs["MATLAB_class"] = np.bytes_("cell")
     elif isinstance(val, str):
@@ -188,7 +190,7 @@ def write_v73(path, variables):
     """A MATLAB v7.3 (HDF5) .mat file of numpy arrays, strings and object arrays (cells)."""
     with h5py.File(path, "w", userblock_size=512) as f:
         refs = f.create_group("#refs#")
-        counter = [0]
+        counter = {}  # id of a cell's content -> its reference
         for k, val in variables.items():
             _v73_put(f, f, k, val, refs, counter)
     with open(path, "r+b") as fh:  # MATLAB's 128-byte text header in the user block
@@ -202,11 +204,11 @@ def write_pivlab_session(path, f, *, calibrated=True):
     g = image_frame(f)
     T = g["U"].shape[0]
     rl = np.empty((11, T), dtype=object)
+    empty = np.zeros((0, 0))
     for k in range(T):
         u, v = pivlab_uv(g, k)
         tv = typevector(g, k).astype(float)
-        for i, a in enumerate([g["X"], g["Y"], u, v, tv, np.zeros((0, 0)), u, v, tv,
-                               np.zeros((0, 0)), np.zeros((0, 0))]):
+        for i, a in enumerate([g["X"], g["Y"], u, v, tv, empty, u, v, tv, empty, empty]):
             rl[i, k] = a
     cal, calu = (M_PER_PX, M_PER_PX / DT) if calibrated else (1.0, 1.0)
     write_v73(path, {"resultslist": rl, "calxy": np.array([[cal]]), "calu": np.array([[calu]]),
@@ -274,13 +276,15 @@ def write_tecplot(path, f, *, frames=None, fmt="%.6g", times=None):
 
 def write_vc7(path, f, k=0):
     """A DaVis .vc7 file through LaVision's lvpyio (optional): one frame, the masked and
-    invalid vectors masked, scales in mm (y slope negative: rows from the top, y up) and m/s."""
+    invalid vectors masked, scales in mm (y slope negative: rows from the top, y up) and m/s.
+    DaVis stores the components along the image's pixel axes; readers multiply them by the
+    sign of the axis scale's slope."""
     import lvpyio as lv
 
     bad = (f["flags"][k] == 1) | (f["mask"][k] == 1)
     a = np.ma.masked_array(np.zeros((NY, NX), dtype=lv.vec2c), mask=np.zeros((NY, NX), bool))
     a["u"] = (f["U"][k] * M_PER_PX / DT)[::-1]
-    a["v"] = (f["V"][k] * M_PER_PX / DT)[::-1]
+    a["v"] = -(f["V"][k] * M_PER_PX / DT)[::-1]  # stored along the image rows (down); the y scale turns it up
     a.mask = bad[::-1]
     buf = lv.arrays_to_buffer(a)
     fr = buf[0]
@@ -307,6 +311,10 @@ def main(out=None):
     write_davis_txt(out / "davis_B00001.txt", f, 0)
     write_davis_csv(out / "davis10_B00001.csv", f, 0)
     write_tecplot(out / "davis_tecplot_3zones.dat", f)
+    try:
+        write_vc7(out / "davis_B00001.vc7", f, 0)
+    except ImportError:
+        print("lvpyio not installed (pip install jaxsph[davis]): no .vc7 example written")
     print(f"wrote the examples to {out}")
 
 
