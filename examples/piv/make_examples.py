@@ -7,7 +7,7 @@ only (not jaxsph's readers or writers), so the files stand for what the tools wr
 tests (tests/analysis/test_piv_formats.py, tests/workflows/test_calibration_piv.py) use the
 same writers on their own fields. The vortex: a Lamb-Oseen vortex turning counter-clockwise
 seen with y up (core radius 0.5 mm, peak azimuthal speed 1.0 mm/s) centred at
-(1.7 mm, 1.2 mm) of a 16 x 12 grid, spacing 16 px = 0.2 mm (m_per_px = 12.5 um/px), three
+(1.7 mm, 1.0 mm) of a 16 x 12 grid, spacing 16 px = 0.2 mm (m_per_px = 12.5 um/px), three
 frames 0.05 s apart (dt_frame = 0.05 s) with 2 % noise; a masked patch, one invalid and one
 interpolated vector per frame.
 """
@@ -25,7 +25,7 @@ M_PER_PX = 12.5e-6  # m/px
 DT = 0.05  # s between frames
 NX, NY, STEP = 16, 12, 16  # vectors and spacing [px]
 H_PX = NY * STEP  # image height [px]
-CENTRE_PX = (136.0, 96.0)  # vortex centre (x, y up) [px]
+CENTRE_PX = (136.0, 80.0)  # vortex centre (x, y up) [px]
 CORE = 0.5e-3  # m
 GAMMA = 5e-6  # circulation [m^2/s]
 

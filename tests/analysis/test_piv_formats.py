@@ -216,5 +216,5 @@ def test_example_exports_are_read(tmp_path):
     s = piv.read_field(str(d / "openpiv_exp*.txt"), **PX)
     a = piv.read_field(d / "pivlab_all_frames.mat")
     assert s.n_frames == a.n_frames == 3
-    np.testing.assert_allclose(observe.find_vortex_centre(s)[:2], (1.7e-3, 1.2e-3), atol=0.02e-3)
-    np.testing.assert_allclose(observe.find_vortex_centre(a)[:2], (1.7e-3, 1.2e-3 - EX.H_PX * M), atol=0.02e-3)
+    np.testing.assert_allclose(observe.find_vortex_centre(s)[:2], (1.7e-3, 1.0e-3), atol=0.02e-3)
+    np.testing.assert_allclose(observe.find_vortex_centre(a)[:2], (1.7e-3, 1.0e-3 - EX.H_PX * M), atol=0.02e-3)

@@ -114,6 +114,6 @@ def read_tecplot(path, *, length_unit=None, velocity_unit=None, m_per_px=None, d
         st = a.get("SOLUTIONTIME")
         times.append(None if st is None else _number(st, zw))
     t = np.array(times) if all(tt is not None for tt in times) else None
-    names_ = [f"zone {k + 1}" for k in range(len(frames))]
+    names_ = [f"{where} (zone {k + 1})" for k in range(len(frames))]
     field = stack_frames(frames, names_, where, times=t)
-    return field._replace(meta={**field.meta, "format": "tecplot", "zones": len(frames)})
+    return field._replace(meta={**field.meta, "format": "tecplot", "tool": "Tecplot", "zones": len(frames)})
