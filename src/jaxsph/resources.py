@@ -32,9 +32,9 @@ import numpy as np
 from jaxsph.errors import ConfigError
 
 MAX_STEPS = 2**31 - 1  # the state's step counter is an int32
-# Measured peak memory of `jaxsph run` (taylor_green, 10,000 and 40,000 particles, float32, 2 cores):
-# +4.4 kB per particle at a 49-slot neighbour list, i.e. ~90 bytes per list slot (the list and
-# the per-pair intermediates of one force evaluation). Scaled by the float size.
+# Measured peak memory of `jaxsph run` (taylor_green, 160,000 and 640,000 particles, float32, 2 cores):
+# +4.65 kB per particle at a 50-slot neighbour list, i.e. ~93 bytes per list slot (the list and
+# the per-pair intermediates of one force evaluation; docs/settings.md). Scaled by the float size.
 BYTES_PER_SLOT_PER_ITEM = 24
 HOST_BYTES_PER_PARTICLE_PER_DIM = 16 * 8  # float64 lattices and temporaries while the scene is built
 SKIN = 0.18  # neighbour-list skin as a fraction of the cutoff (jaxsph.sph.neighbors.default_settings)
@@ -429,7 +429,8 @@ class OutputLock:
         if pid is not None and (host != socket.gethostname() or _alive(pid)) and pid != os.getpid():
             where = "" if host == socket.gethostname() else f" on host {host}"
             raise ConfigError(f"--out {self.final}: another jaxsph run (pid {pid}{where}) is writing it "
-                              f"({self.path.name}); wait for it to end or choose another --out")
+                              f"({self.path.name}); wait for it to end or choose another --out (if no run is going, delete "
+                              f"{self.path})")
         self.path.unlink(missing_ok=True)  # stale: its process is gone
 
     def __exit__(self, *exc):
