@@ -264,6 +264,24 @@ def apply_overrides(doc: dict, items, what: str) -> dict:
     return doc
 
 
+def check_input_file(path, where: str, shown=None, folder=None) -> Path:
+    """``path`` if it is a non-empty regular file, else a ConfigError starting with ``where``
+    ("data.path", ...) that says which: not found (``folder``: where it was looked for), a
+    directory, not a regular file (a device, a pipe), or empty. ``shown``: the name as given."""
+    p = Path(path)
+    name = repr(str(shown if shown is not None else p))
+    if not p.exists():
+        looked = f" (looked in {folder})" if folder is not None else ""
+        raise ConfigError(f"{where}: file {name} not found{looked}")
+    if p.is_dir():
+        raise ConfigError(f"{where}: {name} is a directory, not a file")
+    if not p.is_file():
+        raise ConfigError(f"{where}: {name} is not a regular file")
+    if p.stat().st_size == 0:
+        raise ConfigError(f"{where}: {name} is empty")
+    return p
+
+
 def read_toml(path, what: str, overrides=()) -> tuple[dict, str]:
     """(parsed document, text) of the TOML file at ``path``; ``what`` names it in errors
     ("config", "campaign", ...). A missing path, a directory, a special or empty file, bytes that

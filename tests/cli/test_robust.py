@@ -292,3 +292,18 @@ def test_run_without_out_writes_beside_the_config(tmp_path, capsys):
     cfg = _write(tmp_path, name="tg.toml")
     assert cli.main(["run", str(cfg), "--quiet"]) == 0
     assert jio.is_complete(tmp_path / "out" / "tg.h5") and (tmp_path / "out" / "tg.xmf").exists()
+
+
+def test_campaign_data_file_that_is_empty_is_named(tmp_path, capsys):
+    import shutil
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "calibrate"
+    shutil.copytree(root / "data", tmp_path / "data")
+    (tmp_path / "data" / "rollers_vortex_profile.csv").write_bytes(b"")
+    camp = tmp_path / "c.toml"
+    camp.write_text((root / "rollers_vortex.toml").read_text())
+    assert cli.main(["calibrate", str(camp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["jaxsph calibrate: error: data.path: 'data/rollers_vortex_profile.csv' is empty"]
+    assert not (tmp_path / "o").exists()

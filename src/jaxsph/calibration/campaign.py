@@ -363,6 +363,6 @@ def _check_data(data, given, files, path, require_data):
             data[key] = resolved if files is not None or any(c in items[0] for c in "*?[") else Path(resolved[0])
             continue
         data_path = (path.parent / data[key]).resolve()
-        if require_data and not data_path.is_file():
-            raise ConfigError(f"data.{key}: file {data[key]!r} not found (looked in {path.parent})")
+        if require_data:  # missing, a directory, a device or an empty file: one message each
+            S.check_input_file(data_path, f"data.{key}", shown=data[key], folder=path.parent)
         data[key] = data_path
