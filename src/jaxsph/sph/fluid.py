@@ -115,8 +115,12 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int = PAIR_BLOC
     n_blocks = -(-n_rows // size)
     extra = n_blocks * size - n_rows
 
-    def by_block(x, fill=0):
-        x = jnp.concatenate([x, jnp.full((extra,) + x.shape[1:], fill, x.dtype)]) if extra else x
+    def by_block(x, fill=None):
+        # padded rows: no neighbours (fill = N) and copies of row 0's data, whose terms are then zero
+        # (zeros as row data would divide by zero and make the gradients NaN)
+        pad = jnp.full((extra,) + x.shape[1:], fill, x.dtype) if fill is not None else jnp.broadcast_to(
+            x[:1], (extra,) + x.shape[1:])
+        x = jnp.concatenate([x, pad]) if extra else x
         return x.reshape((n_blocks, size) + x.shape[1:])
 
     # one zero row at index N: padded list slots gather zeros without a bounds check
