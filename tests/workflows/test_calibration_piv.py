@@ -169,3 +169,31 @@ def test_three_formats_calibrate_to_the_same_value(tmp_path, capsys):
 def test_every_format_calibrates_to_the_same_value(tmp_path, capsys):
     fitted = _calibrate(tmp_path, capsys)
     assert len(fitted) >= 12
+
+
+@pytest.mark.parametrize("data", [
+    'path = "{ex}/openpiv_exp*.txt"\nm_per_px = 12.5e-6\ndt_frame = "50 ms"',
+    'path = ["{ex}/openpiv_exp1.txt", "{ex}/openpiv_exp2.txt", "{ex}/openpiv_exp3.txt"]\nm_per_px = 12.5e-6\nfps = 20.0',
+    'path = "{ex}/pivlab_all_frames.mat"',
+    'path = "{ex}/pivlab_all_frames.mat"\ncentre = [1.7e-3, 1.4e-3]',  # y down: 1.4 mm from the top
+    'path = "{ex}/davis_tecplot_3zones.dat"\ncentre = [1.7, 1.0]',  # mm, as the file
+], ids=["glob", "list", "pivlab found", "pivlab given", "tecplot given"])
+def test_field_data_is_centred_on_the_vortex(tmp_path, data):
+    """The examples' vortex at (1.7, 1.0) mm (y up): found or given, the campaign's grid is
+    relative to it, within 0.02 mm (2 % noise) when found and exactly when given."""
+    from jaxsph import calibration as C
+
+    toml = tmp_path / "c.toml"
+    body = data.format(ex=ROOT / "examples" / "piv")
+    toml.write_text(textwrap.dedent(CAMPAIGN).format(data=body, **MODEL))
+    field = C.load_data(C.load_campaign(toml))
+    assert field.n_frames == 3
+    xc, yc = field.meta["centre"]
+    y_img = field.meta["y_axis"] == "down"
+    np.testing.assert_allclose((xc, yc), (1.7e-3, (1.0e-3 - EX.H_PX * EX.M_PER_PX) if y_img else 1.0e-3),
+                               atol=2e-5 if "centre" not in data else 1e-12)
+    # the grid relative to the centre: the vortex at the origin
+    i, j = np.argmin(np.abs(field.x)), np.argmin(np.abs(field.y))
+    assert abs(field.x[i]) <= 0.5 * EX.STEP * EX.M_PER_PX + 2e-5 and abs(field.y[j]) <= 0.5 * EX.STEP * EX.M_PER_PX + 2e-5
+    if field.times is not None:
+        np.testing.assert_allclose(field.times, [0.0, 0.05, 0.1])
