@@ -8,9 +8,11 @@ convention (PIVlab's y down, OpenPIV's px and px/frame, DaVis's mm and m/s, ...)
 significant digits where the format is text. Each file is calibrated through ``jaxsph
 calibrate`` in-process (a tiny campaign: 12 rollers, one window of one field period, three
 Adam steps for alpha_s from 0.42) with the centre given in the file's own coordinates. Pass
-criterion: every format's fitted alpha_s equals the OpenPIV one within 1e-3 relative (the
-fields agree to ~1e-15, so any reader that misplaces, misorients, misscales or misvalidates
-a vector changes the fit far more).
+criterion: every format's fitted alpha_s equals the OpenPIV one within 1e-3 relative, and its
+step from the start within 1 % (the fields agree to ~1e-15, so any reader that misplaces,
+misorients, misscales or misvalidates a vector changes the fit far more). All formats: a slow
+test (~13 calibrations); the default suite calibrates two and compares the data vectors every
+format gives the fit.
 """
 
 import importlib.util
@@ -18,7 +20,6 @@ import textwrap
 from pathlib import Path
 
 import h5py
-import jax
 import numpy as np
 import pytest
 
@@ -159,10 +160,35 @@ def _calibrate(tmp_path, capsys, names=None):
     return fitted
 
 
-def test_three_formats_calibrate_to_the_same_value(tmp_path, capsys):
-    """OpenPIV (px, y up, a glob), PIVlab .mat (m, y down), DaVis CSV (mm, decimal commas)."""
-    fitted = _calibrate(tmp_path, capsys, names=("openpiv", "pivlab_mat", "davis_csv"))
-    assert len(fitted) == 3
+def test_every_format_gives_the_campaign_the_same_data(tmp_path):
+    """What the fit sees: each format's data vector, mask and grid about the centre agree
+    with OpenPIV's to 1e-9 relative (the text formats carry 17 digits)."""
+    from jaxsph import calibration as C
+
+    cases = _formats(model_field(), tmp_path)
+    ref = None
+    for name, data in cases.items():
+        toml = tmp_path / f"{name}.toml"
+        toml.write_text(textwrap.dedent(CAMPAIGN).format(data=data, **MODEL))
+        camp = C.load_campaign(toml)
+        field = C.load_data(camp)
+        target, sigma, mask = C.data_vectors(camp, field)
+        got = (field.x, field.y, target, mask)
+        if ref is None:
+            ref = got
+            assert sigma is None and 0.2 < mask.mean() < 0.9
+            continue
+        np.testing.assert_allclose(got[0], ref[0], rtol=0, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-12, err_msg=name)
+        np.testing.assert_array_equal(got[3], ref[3], err_msg=name)
+        np.testing.assert_allclose(got[2][mask], ref[2][mask], rtol=1e-9, atol=1e-15, err_msg=name)
+    assert len(cases) >= 12
+
+
+def test_two_formats_calibrate_to_the_same_value(tmp_path, capsys):
+    """OpenPIV (px, y up, a glob) and PIVlab .mat (m, y down) through jaxsph calibrate."""
+    fitted = _calibrate(tmp_path, capsys, names=("openpiv", "pivlab_mat"))
+    assert len(fitted) == 2
 
 
 @pytest.mark.slow
