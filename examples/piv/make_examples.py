@@ -274,11 +274,12 @@ def write_tecplot(path, f, *, frames=None, fmt="%.6g", times=None):
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def write_vc7(path, f, k=0):
+def write_vc7(path, f, k=0, *, y_down=False):
     """A DaVis .vc7 file through LaVision's lvpyio (optional): one frame, the masked and
     invalid vectors masked, scales in mm (y slope negative: rows from the top, y up) and m/s.
     DaVis stores the components along the image's pixel axes; readers multiply them by the
-    sign of the axis scale's slope."""
+    sign of the axis scale's slope. y_down: a positive y slope (world y pointing down the
+    image, offset 0) instead."""
     import lvpyio as lv
 
     bad = (f["flags"][k] == 1) | (f["mask"][k] == 1)
@@ -290,7 +291,7 @@ def write_vc7(path, f, k=0):
     fr = buf[0]
     mm = M_PER_PX * 1e3 * STEP  # mm per vector
     fr.scales.x = lv.Scale(mm, 0.0, "mm", "x")
-    fr.scales.y = lv.Scale(-mm, H_PX * M_PER_PX * 1e3, "mm", "y")
+    fr.scales.y = lv.Scale(mm, 0.0, "mm", "y") if y_down else lv.Scale(-mm, H_PX * M_PER_PX * 1e3, "mm", "y")
     fr.scales.i = lv.Scale(1.0, 0.0, "m/s", "velocity")
     lv.write_buffer(buf, str(path))
 

@@ -194,6 +194,13 @@ def test_vc7_through_lvpyio(tmp_path):
     np.testing.assert_array_equal(v.mask[0], ok)
     np.testing.assert_allclose(v.u[0][ok], (f["U"][0] * M / DT)[ok], rtol=1e-6)
     assert mean_vtheta(v) > 0.5e-3
+    # world y pointing down the image (positive y scale): read with y_axis = "down"
+    EX.write_vc7(tmp_path / "down.vc7", f, 0, y_down=True)
+    d = piv.read_field(tmp_path / "down.vc7", y_axis="down")
+    np.testing.assert_allclose(d.y, f["Y"][:, 0] * M - EX.H_PX * M, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(d.u[0][ok], v.u[0][ok], rtol=1e-6)
+    np.testing.assert_allclose(d.v[0][ok], v.v[0][ok], rtol=1e-6)
+    assert mean_vtheta(d) > 0.5e-3 and mean_vtheta(piv.read_field(tmp_path / "down.vc7")) < -0.5e-3
 
 
 def test_vc7_without_lvpyio_says_what_to_install(tmp_path, monkeypatch):
