@@ -6,6 +6,8 @@
   mat      .mat files (PIVlab, MatPIV)    davis    DaVis text, CSV and .vc7 (lvpyio)
   tecplot  Tecplot ASCII .dat zones       text     generic tables, read_profile / write_profile
   hdf5     read_hdf5 / write_hdf5 (jaxsph PIV layout)
+  profile  centre_from_file, field_profiles (V_theta, V_r about a centre, spread over frames)
+  cli      jaxsph piv inspect / profile
 
 Validity, one policy for every format: invalid vectors (masked, flagged, disabled, NaN) are
 NaN with mask False and stay out of fits; vectors the tool interpolated or replaced are

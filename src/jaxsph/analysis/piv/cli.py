@@ -94,7 +94,7 @@ def inspect(field) -> list:
     hx = np.diff(field.x).mean() if nx > 1 else float("nan")
     hy = np.diff(field.y).mean() if ny > 1 else float("nan")
     lines = [f"files: {len(files)} ({files[0]}{' .. ' + files[-1] if len(files) > 1 else ''})",
-             f"format: {m.get('format')} ({m.get('tool', 'generic table')}); units in the file: "
+             f"format: {m.get('format')} ({m.get('tool', 'generic table')}); units: "
              f"{m.get('length_unit')}, {m.get('velocity_unit')}; y axis: {m.get('y_axis')}"
              + (" (turned up)" if m.get("y_axis") == "down" else ""),
              f"grid: {nx} x {ny} vectors, spacing {_mm(hx)} x {_mm(hy)} mm, x {_mm(field.x[0])}..{_mm(field.x[-1])} "
