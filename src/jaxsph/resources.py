@@ -132,6 +132,8 @@ SIZE_KEYS = {
     "single_roller": "scene.n_radius or the box sizes", "wall_rolling": "scene.n_radius or the box sizes",
     "roller_ensemble": "scene.n_lateral or scene.n_height",
 }
+SIZE_INPUTS = ("dim", "n", "n_periodic", "width_ratio", "n_radius", "outer_ratio", "period_ratio", "gap_ratio",
+               "box_ratio", "box_x", "box_y", "box_z", "n_lateral", "n_height")
 SNAPSHOT_FLOATS = lambda dim: 2 * dim + 2  # noqa: E731  r, v, rho, p per particle (jaxsph.io)
 CHECKPOINT_FLOATS = lambda dim: 3 * dim + 3  # noqa: E731  r, v, acc, rho, mass, kind
 
@@ -220,7 +222,10 @@ def estimate_run(cfg) -> Estimate:
     itemsize = 8 if kw.get("dtype") == "float64" else 4
     sizer = SCENE_SIZES.get(cfg.scene_name)
     n = dim = width = memory = None
-    if sizer is not None:
+    # a size key <= 0 is the builder's to refuse (its message names the key): no estimate
+    bad_size = any(k in SIZE_INPUTS and isinstance(v, (int, float)) and not isinstance(v, bool) and v <= 0
+                   for k, v in kw.items())
+    if sizer is not None and not bad_size:
         try:
             n, dim = sizer(kw)
         except (ArithmeticError, ValueError, TypeError, KeyError):  # values the builder itself refuses

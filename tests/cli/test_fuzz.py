@@ -66,6 +66,7 @@ RUN_CASES = [
     ("scene-U-1e200", _edit(RUN, "n = 12", "n = 12\nU = 1e200"), [], "scene.U"),
     ("scene-U-1e30-overflows-float32", _edit(RUN, "n = 12", "n = 12\nU = 1e30"), [], "rho0 c0^2"),
     ("scene-n-1e5-memory", _edit(RUN, "n = 12", "n = 100000"), [], "lower scene.n"),
+    ("scene-n-negative-large", _edit(RUN, "n = 12", "n = -100000"), [], "scene.n = -100000"),
     ("scene-n-huge-int", _edit(RUN, "n = 12", "n = 9223372036854775807"), [], "memory"),
     ("scene-wall-on-fluid-scene", RUN + "[scene.wall]\nwall_friction = 1.0\n", [], "scene.wall"),
     ("roller-wall-unknown-key", '[scene]\nname = "single_roller"\n[scene.wall]\nzeta = 1.0\n[time]\nt_end = 1.0\n',
