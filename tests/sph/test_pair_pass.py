@@ -53,7 +53,7 @@ def test_fluid_rates_match_brute_force_sums(x64):
     st = dataclasses.replace(sc.static, density_diffusion=0.1, shifting=0.5)
     P = _perturbed(sc)
     nbrs = neighbors.make_neighbor_fn(st, neighbors.default_settings(st)).allocate(P.r, extra_capacity=8)
-    assert st.n > fluid.PAIR_BLOCK and st.n % fluid.PAIR_BLOCK  # several blocks, the last one padded
+    assert st.n > fluid.block_rows() and st.n % fluid.block_rows()  # several blocks, the last one padded
     geometry, continuity, forces = make_terms(st)
     prm = sc.params
     drho = np.asarray(continuity(geometry(P.r, nbrs.idx, prm), P.v, P.rho, P.mass, prm))

@@ -24,7 +24,7 @@ density and ghost velocity given by ``boundaries.wall_extrapolation``.
 
 The pair terms are sums over the rows' neighbour lists (jax-md's Dense format: an (n_rows, K)
 index array padded with N), evaluated by ``pair_pass``: rows are taken in blocks of
-``PAIR_BLOCK`` (``lax.map``) and each block's geometry (minimum-image displacements, distances,
+``block_rows()`` (``lax.map``) and each block's geometry (minimum-image displacements, distances,
 kernel values and gradients) is computed there, from per-component neighbour gathers, and summed
 at once. Nothing of size (rows, K, dim) is kept in memory, so a block's per-pair arrays stay in
 the processor cache (benchmarks/bench_fluid.py times this pass against the former one, which
@@ -43,9 +43,17 @@ from jaxsph.sph.kernels import Kernel, dw_dr, w
 from jaxsph.sph.state import Params, Static
 
 ETA2_FACTOR = 0.01  # eta^2 = 0.01 h^2 regularises 1/r^2 in the viscous and diffusion terms
-# rows per lax.map step of pair_pass: 2.9-3.3x faster than one block of all rows on the 39,304-particle
-# 3D box (2 CPU cores); 256-1,024 are within the noise of each other (benchmarks/bench_fluid.py)
+# rows per lax.map step of pair_pass on a CPU: 2.9-3.3x faster than one block of all rows on the 39,304-particle
+# 3D box (2 cores); 256-1,024 are within the noise of each other (docs/notes/2026-12-24-sph-pair-pass.md)
 PAIR_BLOCK = 512
+# on an accelerator the blocks are run one after the other too, so they must be large enough to fill
+# it: 1,000,000 particles are 16 blocks (not measured on a GPU yet; benchmarks/gpu_check.sh)
+PAIR_BLOCK_ACCELERATOR = 65536
+
+
+def block_rows() -> int:
+    """Rows per block of ``pair_pass`` (and of the neighbour search) on the default JAX backend."""
+    return PAIR_BLOCK if jax.default_backend() == "cpu" else PAIR_BLOCK_ACCELERATOR
 
 
 def tait_pressure(rho, params: Params):
@@ -101,8 +109,8 @@ def components(x) -> tuple:
     return tuple(x[:, a] for a in range(x.shape[1]))
 
 
-def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int = PAIR_BLOCK):
-    """Row sums over neighbour pairs, ``block`` rows at a time.
+def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int | None = None):
+    """Row sums over neighbour pairs, ``block`` rows at a time (default ``block_rows()``).
 
     fn(g, i, j) -> a pytree of (B, ...) arrays for one block: g is its ``BlockPairs``, i the block's
     slices of ``rows`` (a tuple of (n_rows, ...) arrays), j the tuple of ``cols`` ((N,) per-particle
@@ -111,7 +119,7 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int = PAIR_BLOC
     """
     n_rows, _ = pairs.idx.shape
     n_all, dim = pairs.r.shape
-    size = max(1, min(block, n_rows))
+    size = max(1, min(block or block_rows(), n_rows))
     n_blocks = -(-n_rows // size)
     extra = n_blocks * size - n_rows
 

@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsph.sph.fluid import block_rows
 from jaxsph.sph.state import Static
 
 # jax-md is imported where a list is made: its import runs jax code (~4 s on 2 cores) that
@@ -166,8 +167,6 @@ class _CellSearch:
     more than ``width`` neighbours, sets jax-md's overflow bits so the simulator reallocates
     and redoes the chunk."""
 
-    BLOCK = 512  # particles per lax.map step
-
     def __init__(self, box, radius, skin, r0, *, width, grow, multiplier):
         self.n = np.floor(2.0 * box / radius).astype(int)
         if np.any(self.n < 5):
@@ -205,7 +204,7 @@ class _CellSearch:
     def search(self, r):
         """(idx (N, width) padded with N, the most neighbours of a particle, the fullest cell)."""
         N, dim = r.shape
-        cap, K, B = self.capacity, self.width, self.BLOCK
+        cap, K, B = self.capacity, self.width, block_rows()  # particles per lax.map step
         ncell = int(np.prod(self.n))
         box = jnp.asarray(self.box, r.dtype)
         n = jnp.asarray(self.n, jnp.int32)
