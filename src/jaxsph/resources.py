@@ -43,7 +43,7 @@ RANGE_MARGIN = 1e6  # derived scales must stay this far below the dtype's larges
 GiB = 2.0**30
 
 
-def _fmt_bytes(b: float) -> str:
+def fmt_bytes(b: float) -> str:
     for unit, size in (("TiB", 2.0**40), ("GiB", GiB), ("MiB", 2.0**20), ("kiB", 2.0**10)):
         if b >= size:
             return f"{b / size:.3g} {unit}"
@@ -167,11 +167,11 @@ class Estimate:
             size = f"scene {self.scene}: no size estimate for this scene"
         else:
             size = (f"scene {self.scene}: {self.dim}D, up to {_fmt_count(self.particles)} particles, "
-                    f"{self.width} neighbour slots each, {dtype}; memory ~{_fmt_bytes(self.memory)}")
+                    f"{self.width} neighbour slots each, {dtype}; memory ~{fmt_bytes(self.memory)}")
         if self.n_steps is None:
             steps = "steps: set at start by the stability limit (time.dt = \"auto\"); disk not estimated"
         else:
-            disk = "" if self.disk is None else f", disk ~{_fmt_bytes(self.disk)}"
+            disk = "" if self.disk is None else f", disk ~{fmt_bytes(self.disk)}"
             steps = f"steps: {self.n_steps:,} ({self.n_snapshots:,} snapshots){disk}"
         return [size, steps]
 
@@ -267,13 +267,13 @@ def check_estimate(est: Estimate, out_folder=None) -> None:
     """ConfigError if the estimate exceeds the available memory or the output folder's free disk."""
     mem = available_memory()
     if est.memory is not None and mem is not None and est.memory > mem:
-        raise ConfigError(f"scene {est.scene}: ~{_fmt_count(est.particles)} particles need ~{_fmt_bytes(est.memory)} "
-                          f"of memory, {_fmt_bytes(mem)} available: lower "
+        raise ConfigError(f"scene {est.scene}: ~{_fmt_count(est.particles)} particles need ~{fmt_bytes(est.memory)} "
+                          f"of memory, {fmt_bytes(mem)} available: lower "
                           f"{SIZE_KEYS.get(est.scene, 'the scene size')}")
     free = None if out_folder is None else free_disk(out_folder)
     if est.disk is not None and free is not None and est.disk > free:
         raise ConfigError(f"output: {est.n_snapshots:,} snapshots of {_fmt_count(est.particles)} particles need "
-                          f"~{_fmt_bytes(est.disk)}, {_fmt_bytes(free)} free in {out_folder}: raise "
+                          f"~{fmt_bytes(est.disk)}, {fmt_bytes(free)} free in {out_folder}: raise "
                           "output.snapshot_every, lower time.t_end or write elsewhere")
 
 
@@ -282,8 +282,8 @@ def check_output_disk(n_particles: int, dim: int, itemsize: int, n_snapshots: in
     need = float(n_particles) * itemsize * (n_snapshots * SNAPSHOT_FLOATS(dim) + 3 * CHECKPOINT_FLOATS(dim))
     free = free_disk(folder)
     if free is not None and need > free:
-        raise ConfigError(f"output: {n_snapshots:,} snapshots of {n_particles:,} particles need ~{_fmt_bytes(need)}, "
-                          f"{_fmt_bytes(free)} free in {folder}: raise output.snapshot_every, lower time.t_end "
+        raise ConfigError(f"output: {n_snapshots:,} snapshots of {n_particles:,} particles need ~{fmt_bytes(need)}, "
+                          f"{fmt_bytes(free)} free in {folder}: raise output.snapshot_every, lower time.t_end "
                           "or write elsewhere")
 
 
@@ -299,8 +299,8 @@ def check_sweep_memory(n: int, points: int, steps: int, itemsize: int = 4) -> fl
     need = float(points) * (float(n) ** 2 * SWEEP_PAIR_FLOATS + float(steps) * n * SWEEP_FRAME_FLOATS) * itemsize
     mem = available_memory()
     if mem is not None and need > mem:
-        raise ConfigError(f"sweep: {points} grid points of {_fmt_count(n)} colloids at once need ~{_fmt_bytes(need)} "
-                          f"of memory, {_fmt_bytes(mem)} available: lower model.n, time.n_periods or --batch-size")
+        raise ConfigError(f"sweep: {points} grid points of {_fmt_count(n)} colloids at once need ~{fmt_bytes(need)} "
+                          f"of memory, {fmt_bytes(mem)} available: lower model.n, time.n_periods or --batch-size")
     return need
 
 

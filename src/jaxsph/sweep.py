@@ -409,16 +409,17 @@ def main(args) -> int:
     if args.batch_size is not None and args.batch_size < 1:
         raise ConfigError(f"--batch-size: must be >= 1, got {args.batch_size}")
     out = args.out if args.out is not None else default_output(args.config)
+    points = min(args.batch_size or len(cfg.f) * len(cfg.H0), len(cfg.f) * len(cfg.H0))
+    need = resources.check_sweep_memory(cfg.n, points, cfg.n_periods * cfg.steps_per_period)
     if args.dry_run:
         steps = cfg.n_periods * cfg.steps_per_period
         print(f"sweep: {cfg.kind}, N = {cfg.n}, {len(cfg.f)} x {len(cfg.H0)} = {len(cfg.f) * len(cfg.H0)} grid points "
               f"(f = {list(cfg.f)} Hz, H0 = {list(cfg.H0)} Oe), {steps:,} steps each (n_sub >= {cfg.n_sub}); "
               f"would write {out}/sweep.h5 and phase_diagram.png")
+        print(f"memory: ~{resources.fmt_bytes(need)} for a batch of {points} grid points (every step counted)")
         print(f"settings: {cfg}")
         return 0
     resources.check_output_folder(out)
-    points = min(args.batch_size or len(cfg.f) * len(cfg.H0), len(cfg.f) * len(cfg.H0))
-    resources.check_sweep_memory(cfg.n, points, cfg.n_periods * cfg.steps_per_period)
     quiet = getattr(args, "quiet", False)
     s0, base, static = build_model(cfg)
     _check_finite(base, s0)

@@ -136,6 +136,10 @@ def main(args) -> int:
               f"{camp.data['path']}; would fit {', '.join(s.name for s in camp.specs)} with {f['method']} "
               f"(at most {f['steps']} iterations) into {camp.out_dir}")
         print(f"  model: {camp.model or 'the scene builder defaults'}; windows: {camp.windows or '-'}")
+        for sp in camp.specs:
+            bounds = "" if sp.transform != "bounded" else f" in [{sp.lower:g}, {sp.upper:g}]"
+            print(f"  {sp.name}: start {sp.init:g} {sp.unit}, {sp.transform}{bounds}")
+        print(f"  fit: {f}")
         return 0
     from jaxsph import resources
 
