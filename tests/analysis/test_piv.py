@@ -512,3 +512,21 @@ def test_particle_observation_operators_solid_body():
     g = jax.grad(lambda s: observe.particle_profile(jnp.asarray(pos), s * jnp.asarray(vel), rk,
                                                     0.03e-3, centre=jnp.zeros(2))[0].sum())(1.0)
     np.testing.assert_allclose(g, V.sum(), rtol=1e-4)
+
+
+@pytest.mark.parametrize("kind", ["still", "uniform", "uniform with noise"])
+def test_find_vortex_centre_fails_without_rotation(kind):
+    f, _, _ = lamb_oseen_field()
+    rng = np.random.default_rng(3)
+    if kind == "still":
+        u = v = np.zeros_like(f.u)
+    else:
+        u, v = np.full_like(f.u, 2e-3), np.full_like(f.u, -1e-3)
+        if kind == "uniform with noise":
+            u = u + 1e-6 * rng.normal(size=u.shape)
+            v = v + 1e-6 * rng.normal(size=v.shape)
+    g = f._replace(u=np.where(f.mask, u, np.nan), v=np.where(f.mask, v, np.nan), source="still.txt")
+    with pytest.raises(InputError) as e:
+        observe.find_vortex_centre(g)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("still.txt: no vortex found") and "centre" in msg
