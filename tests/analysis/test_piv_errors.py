@@ -250,3 +250,9 @@ def test_bad_piv_input_in_a_real_process(tmp_path):
                            text=True, timeout=120)
         err = r.stderr.strip()
         assert r.returncode == 2 and "\n" not in err and culprit in err and needle in err, r.stderr
+
+
+def test_profile_into_a_missing_folder(tmp_path, capsys):
+    p = _openpiv(tmp_path)
+    rc = cli.main(["piv", "profile", str(p), "--out", str(tmp_path / "no" / "prof.csv")] + PX)
+    assert_one_line(capsys, rc, "--out", "does not exist")

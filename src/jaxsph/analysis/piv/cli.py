@@ -14,6 +14,7 @@ the file's own coordinates and length unit) as the CSV a campaign reads (``[data
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -134,6 +135,9 @@ def _is_float(text):
 def profile(args):
     from jaxsph.analysis import observe
 
+    for opt, target in (("--out", args.out), ("--radial-out", args.radial_out)):
+        if target is not None and not Path(target).resolve().parent.is_dir():
+            raise ConfigError(f"{opt} {target}: folder {Path(target).resolve().parent} does not exist")
     field = _read(args)
     if args.centre is None:
         xc, yc, _ = observe.find_vortex_centre(field)
@@ -153,11 +157,13 @@ def profile(args):
     vt, vr = piv_profile.field_profiles(field, edges, (xc, yc))
     note = (f"azimuthal velocity (counter-clockwise > 0, y up) about ({_mm(xc)}, {_mm(yc)}) mm of {field.source}; "
             f"sigma: {'standard error over ' + str(field.n_frames) + ' frames' if field.n_frames > 1 else 'standard error of the vectors in a bin (one frame)'}")
-    out = piv.write_profile(args.out, vt, comment=f"jaxsph piv profile: {note}")
-    written = [str(out)]
-    if args.radial_out:
-        written.append(str(piv.write_profile(args.radial_out, vr, comment="jaxsph piv profile: radial velocity "
-                                             "(outwards > 0) " + note.split(" ", 2)[2])))
+    try:
+        written = [str(piv.write_profile(args.out, vt, comment=f"jaxsph piv profile: {note}"))]
+        if args.radial_out:
+            written.append(str(piv.write_profile(args.radial_out, vr, comment="jaxsph piv profile: radial "
+                                                 "velocity (outwards > 0) " + note.split(" ", 2)[2])))
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot write {exc.filename or args.out} ({exc.strerror or exc})") from None
     print(f"jaxsph piv profile: centre ({_mm(xc)}, {_mm(yc)}) mm, {vt.r.size} bins of {_mm(width)} mm up to "
           f"r = {_mm(edges[-1])} mm, {field.n_frames} frame(s)")
     print("   r[mm]   V_theta[mm/s]   sigma      V_r[mm/s]   sigma")
