@@ -170,7 +170,15 @@ def matpiv_no_units(d):
     return [str(p)], p.name, "does not state units"
 
 
-CASES = [truncated, wrong_columns, all_invalid, grids_differ, times_not_increasing, px_without_scale,
+def text_in_a_cell(d):
+    p = d / "text_cell.mat"
+    c = np.empty((1, 1), dtype=object)
+    c[0, 0] = "not a matrix"
+    scipy.io.savemat(p, {"x": c, "y": c, "u_original": c, "v_original": c, "units": "[m] respectively [m/s]"})
+    return [str(p)], p.name, "not readable as a mat file"
+
+
+CASES = [text_in_a_cell, truncated, wrong_columns, all_invalid, grids_differ, times_not_increasing, px_without_scale,
          nan_coordinates, empty_glob, mat_without_velocity, corrupt_mat, bad_vector_type, davis_count_mismatch,
          tecplot_truncated, unknown_unit, irregular_grid, empty_stage, mixed_formats, duplicate_points,
          binary_as_text, directory, missing_v, matpiv_no_units]

@@ -148,7 +148,12 @@ def read_field(paths, *, format="auto", y_axis="auto", length_unit=None, velocit
     fields, fmts = [], []
     for p in files:
         fmt = detect_format(p) if format == "auto" else format
-        fields.append(_read_one(p, fmt, opts))
+        try:
+            fields.append(_read_one(p, fmt, opts))
+        except (ValueError, TypeError, KeyError, IndexError, OSError) as exc:
+            # a layout none of the checks foresaw (a cell holding text, a dataset of the wrong kind, ...)
+            first = str(exc).splitlines()[0][:80] if str(exc) else ""
+            raise InputError(f"{p}: not readable as a {fmt} file ({type(exc).__name__}: {first})") from None
         fmts.append(fmt)
     tools = {f.meta.get("tool", f.meta.get("format")) for f in fields}
     if len(tools) > 1:
