@@ -150,6 +150,8 @@ def read_field(paths, *, format="auto", y_axis="auto", length_unit=None, velocit
         fmt = detect_format(p) if format == "auto" else format
         try:
             fields.append(_read_one(p, fmt, opts))
+        except InputError:
+            raise
         except (ValueError, TypeError, KeyError, IndexError, OSError) as exc:
             # a layout none of the checks foresaw (a cell holding text, a dataset of the wrong kind, ...)
             first = str(exc).splitlines()[0][:80] if str(exc) else ""
