@@ -118,14 +118,14 @@ def main(args) -> int:
                           "with an explicit time.dt")
     resources.check_config_floats(cfg)
     est = resources.estimate_run(cfg)
+    out = Path(args.out) if args.out is not None else default_output(args.config)
     if args.dry_run:
         for line in est.lines():
             print(line)
         print(f"resolved config ({cfg.source}):")
         print(cfg.to_toml(), end="")
-        resources.check_estimate(est)
+        resources.check_estimate(est, resources.existing_parent(out.parent))
         return 0
-    out = Path(args.out) if args.out is not None else default_output(args.config)
     if args.out is None:
         resources.check_output_folder(out.parent)
         resources.check_estimate(est, resources.existing_parent(out.parent))

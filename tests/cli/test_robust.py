@@ -307,3 +307,14 @@ def test_campaign_data_file_that_is_empty_is_named(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["jaxsph calibrate: error: data.path: 'data/rollers_vortex_profile.csv' is empty"]
     assert not (tmp_path / "o").exists()
+
+
+def test_dry_run_refuses_what_the_output_folder_cannot_hold(tmp_path, capsys, monkeypatch):
+    cfg = _write(tmp_path)
+    # 11 snapshots and 3 checkpoints of 144 particles: 144 x 4 B x (11 x 6 + 3 x 9) = 53.6 kB
+    monkeypatch.setattr(resources, "free_disk", lambda folder: 5e4)
+    assert cli.main(["run", str(cfg), "--dry-run", "--out", str(tmp_path / "o.h5")]) == 2
+    cap = capsys.readouterr()
+    assert "steps: 20 (11 snapshots)" in cap.out
+    assert cap.err.strip().startswith("jaxsph run: error: output: 11 snapshots of 144 particles need ~")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cfg.toml"]
