@@ -1,0 +1,74 @@
+"""The fluid split over 2 host CPU devices gives the one-device state.
+
+The 2-device run is a subprocess (tests/sph/sharded_case.py): XLA_FLAGS must make the devices
+visible before jax is imported. The one-device reference runs here meanwhile. Both cases have a
+particle count that 2 does not divide. Tolerance per field (r, v, rho, acc): |two - one| <=
+tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortex and
+1e-12 for the float64 walled Poiseuille channel.
+"""
+
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+import sharded_case
+from jaxsph.errors import ConfigError
+from jaxsph.sph.sharding import select_devices
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TOL = {np.dtype(np.float32): 16 * np.finfo(np.float32).eps, np.dtype(np.float64): 1e-12}
+
+
+@pytest.fixture(scope="module")
+def two_devices(tmp_path_factory):
+    """The 2-device runs of every case, in one subprocess started now; wait() -> the output folder."""
+    out = tmp_path_factory.mktemp("two_devices")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    proc = subprocess.Popen([sys.executable, os.path.join(HERE, "sharded_case.py"), str(out), "2",
+                             *sorted(sharded_case.CASES)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def wait():
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err[-3000:]
+        return out
+
+    yield wait
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize("case", sorted(sharded_case.CASES))
+def test_two_devices_equal_one(case, two_devices):
+    one = sharded_case.run(case, None)  # the one-device reference, while the subprocess runs
+    two = np.load(two_devices() / f"{case}.npz")
+    assert int(two["step"]) == int(one["step"]) == 50
+    assert two["t"] == pytest.approx(float(one["t"]), rel=1e-12)
+    tol = TOL[one["r"].dtype]
+    for key in ("r", "v", "rho", "acc"):
+        assert two[key].shape == one[key].shape and two[key].dtype == one[key].dtype
+        scale = np.max(np.abs(one[key]))
+        assert scale > 0, key
+        np.testing.assert_array_less(np.abs(two[key] - one[key]), tol * scale + np.finfo(one["r"].dtype).tiny,
+                                     err_msg=f"{case}: field {key}")
+    # the list kept between calls is split by rows: 2 shards of ceil(n / 2) rows each
+    rows = -(-int(one["n"]) // 2)
+    assert two["shard_shapes"].tolist() == [[rows, int(two["width"])]] * 2
+    # and the compiled chunk holds the in-program list as rows of ceil(n / 2) per device
+    assert bool(two["list_rows_split"])
+
+
+def test_device_count_errors():
+    n = len(jax.devices())
+    with pytest.raises(ConfigError, match=rf"devices = {n + 1}: only {n} "):
+        select_devices(n + 1)
+    with pytest.raises(ConfigError, match="devices = 0: must be a positive integer"):
+        select_devices(0)
+    with pytest.raises(ConfigError, match="non-empty list of jax devices"):
+        select_devices([])
+    assert select_devices(1) == jax.devices()[:1]
