@@ -22,8 +22,9 @@ from jaxsph.errors import ConfigError
 from jaxsph.sph.kernels import KERNELS, get_kernel
 from jaxsph.sph.state import FLUID, WALL, Scene, Static, make_params, make_particles, make_state
 
-# default smoothing length in units of dx, per kernel
-H_OVER_DX = {"cubic": 1.3, "quintic": 1.0, "wendland_c2": 1.3}
+# default smoothing length in units of dx, per kernel: each passes the poiseuille, couette and hydrostatic
+# validation cases at it (Wendland C2 fails hydrostatic at 1.3-1.4 dx and 1.7-2 dx; docs/settings.md)
+H_OVER_DX = {"cubic": 1.3, "quintic": 1.0, "wendland_c2": 1.5}
 DTYPES = {"float32": jnp.float32, "float64": jnp.float64}
 
 
