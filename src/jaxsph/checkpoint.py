@@ -32,7 +32,7 @@ import numpy as np
 
 from jaxsph.errors import InputError
 from jaxsph.io import (FORMAT_VERSION, _fsync, _fsync_dir, _leaves_with_names, _np, _utc_now, _write_params,
-                       fluid_state, static_to_json)
+                       fluid_state, static_to_json, unit_system_of)
 
 CHECKPOINT_FORMAT = "jaxsph.checkpoint"
 
@@ -126,7 +126,7 @@ def write_checkpoint(path, *, state, params, static, config, dt: float, n_steps:
         for name, leaf in _leaves_with_names(state):
             _put(g, name, _np(leaf))
         gp = f.create_group("params")
-        _write_params(gp, params)
+        _write_params(gp, params, unit_system_of(state))
         for name in gp:
             gp[name].attrs["sha256"] = _sha256(gp[name][()])
     _fsync(tmp)

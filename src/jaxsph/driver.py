@@ -564,8 +564,9 @@ def _loop(cfg, paths, sim, writer, state, nbrs, *, n_steps, dt, ckpt_step, quiet
     elapsed = time.perf_counter() - t0
     writer.finalize()
     jck.remove_checkpoints(paths.checkpoint)
+    sidecars = [x for x in (paths.xdmf, jio.colloid_xdmf_path(paths.xdmf)) if x.exists()]
     say(f"wrote {paths.final} ({writer_snapshots(paths.final)} snapshots, t = {float(jio.fluid_state(state).t):.6g} s) "
-        f"and {paths.xdmf.name}; {steps_done} steps in {elapsed:.1f} s "
+        f"and {' and '.join(x.name for x in sidecars)}; {steps_done} steps in {elapsed:.1f} s "
         f"({n_particles * steps_done / max(elapsed, 1e-9):.3g} particle-steps/s)")
     return 0
 
