@@ -27,7 +27,6 @@ import os
 from pathlib import Path
 
 import h5py
-import jax
 import numpy as np
 
 from jaxsph.errors import InputError
@@ -82,6 +81,8 @@ class Checkpoint:
 
         Raises ``InputError`` if a leaf is missing or its shape or dtype differs.
         """
+        import jax  # here, not at the top: the CLI's --help and --dry-run do not load jax
+
         flat, treedef = jax.tree_util.tree_flatten_with_path(template)
         leaves = []
         for path, ref in flat:

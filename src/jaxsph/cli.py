@@ -95,8 +95,19 @@ def compilation_cache_dir():
 
 
 def _configure_jax(cache, x64):
-    """Point jax at the compilation cache directory (None: leave it) and switch float64 on."""
+    """Point jax at the compilation cache directory (None: leave it) and switch float64 on.
+
+    Before jax is imported this sets the environment variables jax reads at import
+    (``JAX_COMPILATION_CACHE_DIR``, ``JAX_ENABLE_X64``), so that ``--help`` and ``--dry-run``
+    never load jax; once it is imported (``main`` called from Python), its config.
+    """
     if cache is None and not x64:
+        return
+    if "jax" not in sys.modules:
+        if cache is not None:
+            os.environ["JAX_COMPILATION_CACHE_DIR"] = cache
+        if x64:
+            os.environ["JAX_ENABLE_X64"] = "1"
         return
     import jax
 

@@ -80,7 +80,6 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import h5py
-import jax
 import numpy as np
 
 from jaxsph.errors import InputError
@@ -229,6 +228,8 @@ def new_run_id() -> str:
 
 
 def _np(x) -> np.ndarray:
+    import jax  # here, not at the top: the CLI's --help and --dry-run do not load jax
+
     return np.asarray(jax.device_get(x))
 
 
@@ -238,6 +239,8 @@ def static_to_json(static) -> str:
 
 
 def _leaves_with_names(tree) -> list[tuple[str, object]]:
+    import jax
+
     flat, _ = jax.tree_util.tree_flatten_with_path(tree)
     return [(jax.tree_util.keystr(path).lstrip(".") or "value", leaf) for path, leaf in flat]
 
