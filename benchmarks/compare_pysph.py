@@ -19,25 +19,32 @@ Cases, each in its own subprocess, in this order:
   * ``jaxsph_box``: ``bench_fluid.py --cases box3d`` (its ``current`` variant: the working tree's
     pass, float32, Verlet-skin list, rebuilds included), run as it is.
 
-PySPH runs with OpenMP on ``--threads`` threads (default: all cores) in its default precision
-(float64 on the CPU: the generated Cython code uses C doubles); jaxsph in float32. PySPH's setup and
-code generation/compilation are not timed: the per-step wall clock is taken from a post-step
-callback, the first ``--warmup`` steps left out, and ``step_s`` is the median step (mean and
-minimum beside it). jaxsph's compile time is bench_fluid.py's
+All of it runs on the cores this process may use (``cores``; ``taskset -c 0 compare_pysph.sh
+--threads 1`` compares one core, which a loaded machine disturbs less than OpenMP's threads
+waiting for each other). The three cases run in turn ``--repeats`` times (rounds), so that the ratios compare runs a minute
+apart on a machine whose load changes. PySPH runs with OpenMP on ``--threads`` threads (default:
+all cores) in its default precision (float64 on the CPU: the generated Cython code uses C doubles);
+jaxsph in float32. PySPH's setup, code generation and compilation are not timed: the wall clock of
+each step is taken by a post-step callback, the first ``--warmup`` steps are left out, and
+``step_s`` is the median step (mean and minimum beside it); jaxsph's compile time is bench_fluid.py's
 ``compile_s``, reported apart.
 
-Reported: per case ``particle_steps_per_s`` (all particles) and ``fluid_particle_steps_per_s``
-(fluid only: the dam break's 22,896 wall and obstacle particles left out), ``step_s``,
-``setup_s`` (PySPH: particle creation, code generation and compilation, the latter cached by
-PySPH after its first run; jaxsph: ``compile_s``);
+Reported per round and case: ``particle_steps_per_s`` (all particles) and
+``fluid_particle_steps_per_s`` (fluid only: the dam break's 22,896 wall and obstacle particles left
+out), ``step_s`` [s], ``setup_s`` [s] (PySPH: particle creation, code generation and compilation,
+the latter cached by PySPH after its first run; jaxsph: ``compile_s``); per round
 ``ratio_vs_pysph_box`` and ``ratio_vs_pysph_dam_break_3d``: jaxsph's particle-steps/s over PySPH's
-(``_fluid``: counting fluid particles only); ``compute_bound``: float32 peak measured as the best
-SGEMM rate of numpy's BLAS on all cores [FLOP/s], the FLOPs of one particle-step of the box
-estimated from the pass (``FLOPS_PER_PAIR`` per neighbour inside the support, times the lattice's
-neighbour count) and the fraction of that peak jaxsph's rate reaches; ``uptime_start`` and
-``uptime_end`` (the machine is shared: compare the numbers of one report only).
+(``_fluid``: fluid particles only) and ``uptime``. At the top: the medians over the rounds of each
+case's rates and of the per-round ratios; ``compute_bound``: the float32 peak measured as the best
+SGEMM rate of numpy's BLAS on ``--threads`` threads [FLOP/s], the FLOPs of one particle-step of the
+box estimated from the pass (``FLOPS_PER_PAIR`` per neighbour inside the support, times the
+lattice's neighbour count), the rate that peak would allow, the fraction of it jaxsph's rate
+reaches, and the same fraction counting the FLOPs of every slot of jaxsph's neighbour list
+(padding included); ``uptime_start`` and ``uptime_end``. The machine may be shared: compare the
+numbers of one report only. ``jaxsph_revision`` and ``jaxsph_uncommitted`` (``git status`` of the
+package and of bench_fluid.py) say which jaxsph was timed.
 
-    benchmarks/compare_pysph.sh [--steps 30] [--warmup 5] [--dx 0.03] [--threads N] [--out PATH]
+    benchmarks/compare_pysph.sh [--repeats 3] [--steps 30] [--warmup 5] [--dx 0.03] [--threads N] [--out PATH]
 """
 
 from __future__ import annotations
@@ -68,6 +75,10 @@ FLOPS_PER_PAIR = {
 
 def _uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def _git(*args) -> str:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
 
 
 def _lattice_neighbours(radius: float) -> int:
@@ -202,16 +213,38 @@ def _run(cmd, env=None, last_line=True) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1] if last_line else out.stdout)
 
 
+def _median(x: list) -> float:
+    x = sorted(x)
+    return 0.5 * (x[(len(x) - 1) // 2] + x[len(x) // 2])
+
+
+def _jaxsph_box(bench: dict, n_scene: int) -> dict:
+    """The current variant of a ``bench_fluid.py --cases box3d`` report, in this report's fields."""
+    cur = bench["results"][0]["results"][-1]
+    if cur["n_particles"] != n_scene:
+        raise SystemExit(f"compare_pysph.py: bench_fluid.py's box3d has {cur['n_particles']} particles, "
+                         f"the scene given to PySPH {n_scene}: update BOX")
+    return {"case": "jaxsph_box", "n_particles": cur["n_particles"], "n_fluid": cur["n_particles"],
+            "step_s": cur["step_s"], "particle_steps_per_s": cur["particle_steps_per_s"],
+            "fluid_particle_steps_per_s": cur["particle_steps_per_s"], "setup_s": cur["compile_s"],
+            "steps_timed": cur["steps_timed"], "rebuilds_per_step": cur["rebuilds_per_step"],
+            "capacity_per_particle": cur["capacity_per_particle"], "force_evaluations_per_step": 1,
+            "precision": bench["results"][0]["dtype"], "device": bench["results"][0]["device"]}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pysph-python", help="interpreter of the virtual environment PySPH is installed in")
     ap.add_argument("--steps", type=int, default=30, help="PySPH steps timed per case")
     ap.add_argument("--warmup", type=int, default=5, help="PySPH steps run before the timed ones")
     ap.add_argument("--dx", type=float, default=0.03, help="particle spacing of PySPH's dam_break_3d [m]")
+    ap.add_argument("--repeats", type=int, default=3, help="times the three cases are run in turn; the rates "
+                    "and the ratios (each from one round) reported are the medians")
     ap.add_argument("--rounds", type=int, default=4, help="bench_fluid.py: timed chunks")
     ap.add_argument("--chunk", type=int, default=25, help="bench_fluid.py: steps per chunk")
-    ap.add_argument("--threads", type=int, default=os.cpu_count(), help="OpenMP threads of PySPH and BLAS threads "
-                    "of the peak measurement (jaxsph's XLA uses all cores)")
+    ap.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="OpenMP threads of PySPH and "
+                    "BLAS threads of the peak measurement (default: the cores this process may run on; jaxsph's XLA "
+                    "uses those cores)")
     ap.add_argument("--out", default=None, help="also write the JSON report to this file")
     ap.add_argument("--_case", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--_scene", default=None, help=argparse.SUPPRESS)
@@ -224,47 +257,54 @@ def main():
         return
     if not a.pysph_python:
         raise SystemExit("compare_pysph.py: error: --pysph-python is required (run benchmarks/compare_pysph.sh)")
-    if a.warmup < 1 or a.steps < 1:
-        raise SystemExit("compare_pysph.py: error: --steps and --warmup must be at least 1")
+    if min(a.warmup, a.steps, a.repeats) < 1:
+        raise SystemExit("compare_pysph.py: error: --steps, --warmup and --repeats must be at least 1")
     sys.path.insert(0, HERE)
     from _report import emit, machine
 
-    report = {"benchmark": "pysph_compare", **machine(), "threads": a.threads, "uptime_start": _uptime(),
+    report = {"benchmark": "pysph_compare", **machine(), "cores": sorted(os.sched_getaffinity(0)), "threads": a.threads,
+              "uptime_start": _uptime(),
+              "jaxsph_revision": _git("rev-parse", "HEAD"),
+              "jaxsph_uncommitted": _git("status", "--porcelain", "--", "src/jaxsph", "benchmarks/bench_fluid.py"),
               "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
     penv = dict(os.environ, OMP_NUM_THREADS=str(a.threads))
     common = ["--steps", str(a.steps), "--warmup", str(a.warmup)]
+    bench_cmd = [sys.executable, os.path.join(HERE, "bench_fluid.py"), "--cases", "box3d", "--rounds", str(a.rounds),
+                 "--chunk", str(a.chunk)]
+    report["rounds"] = []
     with tempfile.TemporaryDirectory() as tmp:
         scene = os.path.join(tmp, "box.npz")
         report["box_scene"] = {**BOX, **_write_box_scene(scene)}
-        cases = [_run([a.pysph_python, __file__, "--_case", "pysph_box", "--_scene", scene] + common, penv),
-                 _run([a.pysph_python, __file__, "--_case", "pysph_dam_break_3d", "--dx", str(a.dx)] + common, penv)]
-    for c in cases:
-        print(json.dumps(c), file=sys.stderr)
-    bench = _run([sys.executable, os.path.join(HERE, "bench_fluid.py"), "--cases", "box3d", "--rounds", str(a.rounds),
-                  "--chunk", str(a.chunk)], last_line=False)
-    cur = bench["results"][0]["results"][-1]
-    if cur["n_particles"] != report["box_scene"]["n_particles"]:
-        raise SystemExit(f"compare_pysph.py: bench_fluid.py's box3d has {cur['n_particles']} particles, "
-                         f"the scene given to PySPH {report['box_scene']['n_particles']}: update BOX")
-    jx = {"case": "jaxsph_box", "n_particles": cur["n_particles"], "n_fluid": cur["n_particles"],
-          "step_s": cur["step_s"], "particle_steps_per_s": cur["particle_steps_per_s"],
-          "fluid_particle_steps_per_s": cur["particle_steps_per_s"], "setup_s": cur["compile_s"],
-          "steps_timed": cur["steps_timed"], "rebuilds_per_step": cur["rebuilds_per_step"],
-          "capacity_per_particle": cur["capacity_per_particle"], "force_evaluations_per_step": 1,
-          "precision": bench["results"][0]["dtype"], "device": bench["results"][0]["device"]}
-    cases.append(jx)
-    report["cases"] = cases
-    for c in cases[:2]:
-        report[f"ratio_vs_{c['case']}"] = jx["particle_steps_per_s"] / c["particle_steps_per_s"]
-        report[f"ratio_vs_{c['case']}_fluid"] = jx["fluid_particle_steps_per_s"] / c["fluid_particle_steps_per_s"]
+        for _ in range(a.repeats):
+            cases = [_run([a.pysph_python, __file__, "--_case", "pysph_box", "--_scene", scene] + common, penv),
+                     _run([a.pysph_python, __file__, "--_case", "pysph_dam_break_3d", "--dx", str(a.dx)] + common, penv),
+                     _jaxsph_box(_run(bench_cmd, last_line=False), report["box_scene"]["n_particles"])]
+            rnd = {"uptime": _uptime(), "cases": cases}
+            jx = cases[-1]
+            for c in cases[:2]:
+                rnd[f"ratio_vs_{c['case']}"] = jx["particle_steps_per_s"] / c["particle_steps_per_s"]
+                rnd[f"ratio_vs_{c['case']}_fluid"] = jx["fluid_particle_steps_per_s"] / c["fluid_particle_steps_per_s"]
+            print(json.dumps(rnd), file=sys.stderr)
+            report["rounds"].append(rnd)
+    rounds = report["rounds"]
+    for k, name in enumerate(c["case"] for c in rounds[0]["cases"]):
+        report[f"{name}_particle_steps_per_s"] = _median([r["cases"][k]["particle_steps_per_s"] for r in rounds])
+        report[f"{name}_fluid_particle_steps_per_s"] = _median([r["cases"][k]["fluid_particle_steps_per_s"]
+                                                                for r in rounds])
+    for key in [k for k in rounds[0] if k.startswith("ratio_")]:
+        report[key] = _median([r[key] for r in rounds])
     radius = 2.0 * BOX["h_factor"]  # cubic-spline support 2 h, in particle spacings
     nb = _lattice_neighbours(radius)
-    flops = sum(FLOPS_PER_PAIR.values()) * nb
+    per_pair = sum(FLOPS_PER_PAIR.values())
+    rate = report["jaxsph_box_particle_steps_per_s"]
+    width = rounds[0]["cases"][-1]["capacity_per_particle"]
     peak = _sgemm_peak(a.threads)
     report["compute_bound"] = {"flops_per_pair": FLOPS_PER_PAIR, "neighbours_in_support": nb,
-                               "flops_per_particle_step": flops, "peak_flops_per_s_sgemm": peak,
-                               "bound_particle_steps_per_s": peak / flops,
-                               "jaxsph_fraction_of_bound": jx["particle_steps_per_s"] * flops / peak}
+                               "flops_per_particle_step": per_pair * nb, "peak_flops_per_s_sgemm": peak,
+                               "bound_particle_steps_per_s": peak / (per_pair * nb),
+                               "jaxsph_fraction_of_bound": rate * per_pair * nb / peak,
+                               "list_slots_per_particle": width,
+                               "jaxsph_fraction_counting_every_list_slot": rate * per_pair * width / peak}
     report["uptime_end"] = _uptime()
     emit(report, a.out)
 

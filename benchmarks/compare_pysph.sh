@@ -2,7 +2,7 @@
 # jaxsph's 3D fluid box beside PySPH's WCSPH, one after the other on the same cores; one JSON object
 # on stdout (see benchmarks/compare_pysph.py for the cases and every field).
 #
-#   benchmarks/compare_pysph.sh [--steps 30] [--warmup 5] [--dx 0.03] [--threads N] [--out PATH]
+#   benchmarks/compare_pysph.sh [--repeats 3] [--steps 30] [--warmup 5] [--dx 0.03] [--threads N] [--out PATH]
 #
 # PySPH is not a dependency of jaxsph: the first run creates a virtual environment for it
 # (PYSPH_VENV, default benchmarks/.pysph-venv) and installs the PySPH pre-release from the package
