@@ -246,8 +246,10 @@ def _python(code):
 
 
 def test_help_and_version_do_not_import_jax():
-    """`jaxsph --help` and `jaxsph --version` answer without importing jax; the help text is plain."""
-    code = ("import sys\nfrom jaxsph.cli import main\nfor argv in (['--help'], ['--version']):\n"
+    """`jaxsph --help`, `jaxsph --version` and `jaxsph run --help` (also with --x64) answer without
+    importing jax; the help text is plain."""
+    code = ("import sys\nfrom jaxsph.cli import main\nfor argv in (['--help'], ['--version'], ['run', '--help'],"
+            " ['--x64', 'run', '--help']):\n"
             "    try:\n        main(argv)\n    except SystemExit as e:\n        assert e.code == 0, e.code\n"
             "print('JAX_IMPORTED', 'jax' in sys.modules)\n")
     res = _python(code)
