@@ -135,8 +135,9 @@ class ShardedSimulator(Simulator):
 
     # ------------------------------------------------------------------ Simulator's interface
     def allocate(self, state: SimState):
-        """A neighbour list for ``state`` (built on the host's default device), stored split by rows."""
-        nbrs = self._pad(super().allocate(state))
+        """A neighbour list for ``state``, built from a host copy on this process's default device (every
+        process builds the same list), then stored split by rows."""
+        nbrs = self._pad(super().allocate(jax.tree.map(np.asarray, state)))
         return self._place(nbrs, lambda x: self.rows if jnp.ndim(x) and x.shape[0] == self.n_padded
                            else self.whole)
 
