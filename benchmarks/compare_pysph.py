@@ -130,6 +130,7 @@ def _timed(app_cls, argv, steps: int, warmup: int) -> dict:
         def post_step(self, solver):
             stamps.append(time.perf_counter())
 
+    import pysph
     from compyle.config import get_config
 
     with tempfile.TemporaryDirectory() as out_dir:
@@ -148,7 +149,7 @@ def _timed(app_cls, argv, steps: int, warmup: int) -> dict:
     n_ghost = sum(pa.get_number_of_particles() for pa in app.particles) - n
     # the first step's wall time holds whatever PySPH does once after setup (first neighbour search)
     first_step_s = stamps[0] - (t0 + t_setup)
-    return {"n_particles": n, "n_fluid": n_fluid, "n_ghost": n_ghost, "steps_timed": steps, "warmup_steps": warmup,
+    return {"pysph_version": pysph.__version__, "n_particles": n, "n_fluid": n_fluid, "n_ghost": n_ghost, "steps_timed": steps, "warmup_steps": warmup,
             "step_s": step_s, "particle_steps_per_s": n / step_s, "fluid_particle_steps_per_s": n_fluid / step_s,
             "setup_s": t_setup, "first_step_s": first_step_s, "openmp": bool(get_config().use_openmp),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "precision": "float64",
