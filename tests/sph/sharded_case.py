@@ -21,10 +21,12 @@ from jaxsph.sph.integrate import Simulator
 from jaxsph.sph.sharding import ShardedSimulator
 from jaxsph.sph.timestep import choose_dt, time_step_limits
 
-# both have a particle count that 2 does not divide: 225, and 63 fluid + 54 wall = 117
+# each has a particle count that 2 does not divide: 225; 63 fluid + 54 wall = 117; 2,209.
+# The first two are small enough for the brute-force list; the third uses the cell-list search.
 CASES = {
     "taylor_green": (lambda: scenes.taylor_green(n=15, re=100.0, dtype="float32"), False),
     "poiseuille": (lambda: scenes.poiseuille(dim=2, n=7, n_periodic=9, dtype="float64"), True),
+    "taylor_green_cells": (lambda: scenes.taylor_green(n=47, re=100.0, dtype="float32"), False),
 }
 CHUNKS = (25, 25)  # 50 steps in two calls, so the stored (padded) list is carried from one call to the next
 

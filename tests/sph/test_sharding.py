@@ -1,9 +1,9 @@
 """The fluid split over 2 host CPU devices gives the one-device state.
 
 The 2-device run is a subprocess (tests/sph/sharded_case.py): XLA_FLAGS must make the devices
-visible before jax is imported. The one-device reference runs here meanwhile. Both cases have a
-particle count that 2 does not divide. Tolerance per field (r, v, rho, acc): |two - one| <=
-tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortex and
+visible before jax is imported. The one-device reference runs here meanwhile. Every case has a
+particle count that 2 does not divide; the slow one uses the cell-list search. Tolerance per
+field (r, v, rho, acc): |two - one| <= tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortices and
 1e-12 for the float64 walled Poiseuille channel.
 """
 
@@ -23,30 +23,35 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TOL = {np.dtype(np.float32): 16 * np.finfo(np.float32).eps, np.dtype(np.float64): 1e-12}
 
 
-@pytest.fixture(scope="module")
-def two_devices(tmp_path_factory):
-    """The 2-device runs of every case, in one subprocess started now; wait() -> the output folder."""
-    out = tmp_path_factory.mktemp("two_devices")
+DEFAULT_CASES = ("poiseuille", "taylor_green")
+SLOW_CASES = ("taylor_green_cells",)  # the cell-list search of larger scenes
+
+
+def _start_two_devices(cases, out):
+    """Start the 2-device runs of ``cases`` in one subprocess; returns (process, wait() -> out)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    proc = subprocess.Popen([sys.executable, os.path.join(HERE, "sharded_case.py"), str(out), "2",
-                             *sorted(sharded_case.CASES)],
+    proc = subprocess.Popen([sys.executable, os.path.join(HERE, "sharded_case.py"), str(out), "2", *cases],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     def wait():
-        _, err = proc.communicate(timeout=300)
+        _, err = proc.communicate(timeout=600)
         assert proc.returncode == 0, err[-3000:]
         return out
 
+    return proc, wait
+
+
+@pytest.fixture(scope="module")
+def two_devices(tmp_path_factory):
+    """The 2-device runs of the default cases, all in one subprocess started now."""
+    proc, wait = _start_two_devices(DEFAULT_CASES, tmp_path_factory.mktemp("two_devices"))
     yield wait
     if proc.poll() is None:
         proc.kill()
         proc.wait()
 
 
-@pytest.mark.parametrize("case", sorted(sharded_case.CASES))
-def test_two_devices_equal_one(case, two_devices):
-    one = sharded_case.run(case, None)  # the one-device reference, while the subprocess runs
-    two = np.load(two_devices() / f"{case}.npz")
+def _compare(case, one, two):
     assert int(two["step"]) == int(one["step"]) == 50
     assert two["t"] == pytest.approx(float(one["t"]), rel=1e-12)
     tol = TOL[one["r"].dtype]
@@ -61,6 +66,25 @@ def test_two_devices_equal_one(case, two_devices):
     assert two["shard_shapes"].tolist() == [[rows, int(two["width"])]] * 2
     # and the compiled chunk holds the in-program list as rows of ceil(n / 2) per device
     assert bool(two["list_rows_split"])
+
+
+@pytest.mark.parametrize("case", DEFAULT_CASES)
+def test_two_devices_equal_one(case, two_devices):
+    one = sharded_case.run(case, None)  # the one-device reference, while the subprocess runs
+    _compare(case, one, np.load(two_devices() / f"{case}.npz"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", SLOW_CASES)
+def test_two_devices_equal_one_cell_search(case, tmp_path):
+    proc, wait = _start_two_devices([case], tmp_path)
+    try:
+        one = sharded_case.run(case, None)
+        _compare(case, one, np.load(wait() / f"{case}.npz"))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def test_device_count_errors():
