@@ -17,8 +17,10 @@ chunk), step_s and particle_steps_per_s (median steady chunk), and for N > 1 the
 work is split, read from the compiled chunk's HLO (shapes there are per device):
 ``hlo_list_row_counts``, the row counts of its (rows, list width) int32 arrays: ceil(n / N) and
 ceil(n_fluid / N) are the split list and pair pass, n-sized ones (and multiples of the search's
-512-particle blocks) belong to the list rebuild, which XLA keeps whole on every device; the
-number of all-gather, all-reduce and collective-permute instructions; ``n_padded`` and the
+512-particle blocks) belong to the list rebuild, which XLA keeps whole on every device;
+``hlo_loop_trip_counts``, the iteration counts of its loops (the chunk's steps, and the row-block
+loops of the pair pass and the list search: ceil(rows / 512) when a device runs every block,
+about 1/N of that when each device runs only its own); the number of all-gather, all-reduce and collective-permute instructions; ``n_padded`` and the
 stored list's shard shapes. Per case:
 max_position_difference / max_velocity_difference between 1 and N devices after the same steps
 (0 or round-off), and step_ratio (N-device step_s / 1-device step_s). Per run: the 1-minute load
@@ -86,11 +88,12 @@ def run_variant(case: str, devices: int, rounds: int, chunk: int, positions_path
            "chunk_wall_s": walls, "rebuilds_per_step": rebuilds / (rounds * chunk),
            "capacity_per_particle": int(nbrs.idx.shape[1])}
     if devices > 1:
-        # the program the run used (jit keeps it, nothing is compiled again)
-        hlo = sim._chunk.lower(state, nbrs, sim.params, sim.dt, chunk).compile().as_text()
+        hlo = sim.chunk_hlo(state, nbrs, chunk)  # the program the run used, not compiled again
         width = int(nbrs.idx.shape[1])
         rows = sorted({int(m) for m in re.findall(rf"s32\[(\d+),{width}\]", hlo)})
-        out.update(hlo_list_row_counts=rows, n_padded=sim.n_padded,
+        out.update(hlo_list_row_counts=rows,
+                   hlo_loop_trip_counts=sorted({int(m) for m in re.findall(r'known_trip_count":\{"n":"(\d+)"', hlo)}),
+                   n_padded=sim.n_padded,
                    stored_list_shards=[list(s.data.shape) for s in nbrs.idx.addressable_shards],
                    hlo_all_gather=len(re.findall(r"= \S+ all-gather(-start)?\(", hlo)),
                    hlo_all_reduce=len(re.findall(r"= \S+ all-reduce(-start)?\(", hlo)),

@@ -50,8 +50,7 @@ def run(case: str, devices: int | None) -> dict:
         out.update(t=np.asarray(state.t), step=np.asarray(state.step), n=sc.static.n, width=nbrs.idx.shape[1])
         if devices is not None:
             out["shard_shapes"] = np.array([s.data.shape for s in nbrs.idx.addressable_shards])
-            # the program the run used (jit keeps it: no second compilation)
-            hlo = sim._chunk.lower(state, nbrs, sim.params, sim.dt, CHUNKS[0]).compile().as_text()
+            hlo = sim.chunk_hlo(state, nbrs, CHUNKS[0])
             rows = -(-sc.static.n // devices)
             out["list_rows_split"] = bool(re.search(rf"s32\[{rows},{nbrs.idx.shape[1]}\]", hlo))
         return out

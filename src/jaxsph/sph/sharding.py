@@ -108,8 +108,25 @@ class ShardedSimulator(Simulator):
         def prime(state, nbrs, params):
             return whole(one_device_prime(split(state), split(self._unpad(nbrs)), params))
 
-        self._chunk = jax.jit(chunk, static_argnames=("n_steps",))
-        self._prime = jax.jit(prime)
+        self._chunk_program = jax.jit(chunk, static_argnames=("n_steps",))
+        self._chunk = self._in_mesh(self._chunk_program)
+        self._prime = self._in_mesh(jax.jit(prime))
+
+    def _in_mesh(self, program):
+        """``program`` called with the mesh as JAX's context mesh (``jax.set_mesh``): code traced inside
+        can read the device count along the particle axis (``jax.sharding.get_abstract_mesh()``), e.g.
+        to lay out row blocks so that each device's rows form blocks of their own."""
+        def call(*args, **kwargs):
+            with jax.set_mesh(self.mesh):
+                return program(*args, **kwargs)
+        return call
+
+    def chunk_hlo(self, state: SimState, nbrs, n_steps: int) -> str:
+        """The compiled chunk program for these arguments as XLA HLO text, whose shapes are per device:
+        how the work is split can be read there. The program ``advance`` runs is reused, not compiled again."""
+        with jax.set_mesh(self.mesh):
+            return self._chunk_program.lower(self._place_state(state), nbrs, self.params, self.dt,
+                                             n_steps).compile().as_text()
 
     # ------------------------------------------------------------------ padding of the stored list
     def _pad(self, tree):
