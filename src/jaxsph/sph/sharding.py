@@ -9,6 +9,12 @@ inserts the communication (an all-gather of the positions, velocities, densities
 that neighbour rows on other blocks read, all-reduces for the chunk's maxima). The step itself
 is the one-device step, unchanged, so the sharded run gives the one-device result to round-off.
 
+Where XLA cannot split: a loop over row blocks (``fluid.pair_pass`` above one block of
+``fluid.block_rows()`` rows, the list rebuild's ``lax.map``) runs every block on every device.
+The programs run with the mesh as JAX's context mesh, so such a loop can read the device count
+(``jax.sharding.get_abstract_mesh().shape["particles"]``) and lay its blocks out as (devices,
+blocks per device, rows per block) under ``vmap``: each device then walks only its own blocks.
+
 Why this scheme rather than spatial slabs with halo exchange (``shard_map``): it needs no
 second copy of the physics, no particle migration between slabs and no per-slab neighbour
 lists, and every feature of the step (walls, shifting, volume conservation, the list rebuild)
