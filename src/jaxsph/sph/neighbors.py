@@ -204,7 +204,7 @@ class _CellSearch:
     def search(self, r):
         """(idx (N, width) padded with N, the most neighbours of a particle, the fullest cell)."""
         N, dim = r.shape
-        cap, K, B = self.capacity, self.width, block_rows()  # particles per lax.map step
+        cap, K, B = self.capacity, self.width, min(block_rows(), N)  # particles per lax.map step
         ncell = int(np.prod(self.n))
         box = jnp.asarray(self.box, r.dtype)
         n = jnp.asarray(self.n, jnp.int32)
