@@ -20,14 +20,14 @@ Cases, each in its own subprocess, in this order:
     pass, float32, Verlet-skin list, rebuilds included), run as it is.
 
 All of it runs on the cores this process may use (``cores``; ``taskset -c 0 compare_pysph.sh
---threads 1`` compares one core, which a loaded machine disturbs less than OpenMP's threads
-waiting for each other). The three cases run in turn ``--repeats`` times (rounds), so that the ratios compare runs a minute
-apart on a machine whose load changes. PySPH runs with OpenMP on ``--threads`` threads (default:
-all cores) in its default precision (float64 on the CPU: the generated Cython code uses C doubles);
-jaxsph in float32. PySPH's setup, code generation and compilation are not timed: the wall clock of
-each step is taken by a post-step callback, the first ``--warmup`` steps are left out, and
-``step_s`` is the median step (mean and minimum beside it); jaxsph's compile time is bench_fluid.py's
-``compile_s``, reported apart.
+--threads 1`` compares one core, which a loaded machine disturbs less than threads waiting for
+each other). The three cases run in turn ``--repeats`` times (rounds), so that the ratios compare
+runs a minute apart on a machine whose load changes. PySPH runs with OpenMP on ``--threads``
+threads (default: as many as ``cores``) in its default precision (float64 on the CPU: the
+generated Cython code uses C doubles); jaxsph in float32. PySPH's setup, code generation and
+compilation are not timed: the wall clock of each step is taken by a post-step callback, the first
+``--warmup`` steps are left out, and ``step_s`` is the median step (mean and minimum beside it);
+jaxsph's compile time is bench_fluid.py's ``compile_s``, reported apart.
 
 Reported per round and case: ``particle_steps_per_s`` (all particles) and
 ``fluid_particle_steps_per_s`` (fluid only: the dam break's 22,896 wall and obstacle particles left
@@ -35,9 +35,9 @@ out), ``step_s`` [s], ``setup_s`` [s] (PySPH: particle creation, code generation
 the latter cached by PySPH after its first run; jaxsph: ``compile_s``); per round
 ``ratio_vs_pysph_box`` and ``ratio_vs_pysph_dam_break_3d``: jaxsph's particle-steps/s over PySPH's
 (``_fluid``: fluid particles only) and ``uptime``. At the top: the medians over the rounds of each
-case's rates and of the per-round ratios; ``compute_bound``: the float32 peak measured as the best
-SGEMM rate of numpy's BLAS on ``--threads`` threads [FLOP/s], the FLOPs of one particle-step of the
-box estimated from the pass (``FLOPS_PER_PAIR`` per neighbour inside the support, times the
+case's rates and of the per-round ratios; ``compute_bound``: the float32 peak [FLOP/s] (the best
+one-thread SGEMM rate of numpy's BLAS times the number of ``cores``), the FLOPs of one
+particle-step of the box estimated from the pass (``FLOPS_PER_PAIR`` per neighbour inside the support, times the
 lattice's neighbour count), the rate that peak would allow, the fraction of it jaxsph's rate
 reaches, and the same fraction counting the FLOPs of every slot of jaxsph's neighbour list
 (padding included); ``uptime_start`` and ``uptime_end``. The machine may be shared: compare the
@@ -91,14 +91,16 @@ def _lattice_neighbours(radius: float) -> int:
     return int(((d2 > 0) & (d2 < radius**2)).sum())
 
 
-def _sgemm_peak(threads: int) -> float:
-    """Best float32 matrix-product rate of numpy's BLAS [FLOP/s] (2 n^3 FLOPs for n x n), a measured
-    stand-in for the cores' fused-multiply-add peak."""
+def _sgemm_peak() -> float:
+    """Best float32 matrix-product rate of numpy's BLAS on one thread [FLOP/s] (2 n^3 FLOPs for n x n,
+    n = 1024), a measured stand-in for one core's fused-multiply-add peak: the best of 30 products of
+    ~25 ms each, so that on a loaded machine some of them find the core free (threads that wait for
+    each other make a multi-threaded product on a loaded machine slower than one thread)."""
     code = ("import time, numpy as np\n"
-            "a = np.random.default_rng(0).random((2048, 2048), dtype=np.float32); b = a.T.copy(); a @ b\n"
-            "best = min((lambda t: (a @ b, time.perf_counter() - t)[1])(time.perf_counter()) for _ in range(5))\n"
-            "print(2 * 2048**3 / best)\n")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+            "a = np.random.default_rng(0).random((1024, 1024), dtype=np.float32); b = a.T.copy(); a @ b\n"
+            "best = min((lambda t: (a @ b, time.perf_counter() - t)[1])(time.perf_counter()) for _ in range(30))\n"
+            "print(2 * 1024**3 / best)\n")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     return float(out.stdout.strip())
 
@@ -243,9 +245,8 @@ def main():
                     "and the ratios (each from one round) reported are the medians")
     ap.add_argument("--rounds", type=int, default=4, help="bench_fluid.py: timed chunks")
     ap.add_argument("--chunk", type=int, default=25, help="bench_fluid.py: steps per chunk")
-    ap.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="OpenMP threads of PySPH and "
-                    "BLAS threads of the peak measurement (default: the cores this process may run on; jaxsph's XLA "
-                    "uses those cores)")
+    ap.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="OpenMP threads of PySPH "
+                    "(default: the cores this process may run on; jaxsph's XLA uses those cores)")
     ap.add_argument("--out", default=None, help="also write the JSON report to this file")
     ap.add_argument("--_case", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--_scene", default=None, help=argparse.SUPPRESS)
@@ -299,9 +300,11 @@ def main():
     per_pair = sum(FLOPS_PER_PAIR.values())
     rate = report["jaxsph_box_particle_steps_per_s"]
     width = rounds[0]["cases"][-1]["capacity_per_particle"]
-    peak = _sgemm_peak(a.threads)
+    core_peak = _sgemm_peak()
+    peak = core_peak * len(report["cores"])
     report["compute_bound"] = {"flops_per_pair": FLOPS_PER_PAIR, "neighbours_in_support": nb,
-                               "flops_per_particle_step": per_pair * nb, "peak_flops_per_s_sgemm": peak,
+                               "flops_per_particle_step": per_pair * nb, "peak_flops_per_s_sgemm_one_core": core_peak,
+                               "peak_flops_per_s": peak,
                                "bound_particle_steps_per_s": peak / (per_pair * nb),
                                "jaxsph_fraction_of_bound": rate * per_pair * nb / peak,
                                "list_slots_per_particle": width,
