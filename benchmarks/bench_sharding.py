@@ -19,11 +19,11 @@ work is split, read from the compiled chunk's HLO (shapes there are per device):
 ceil(n_fluid / N) are the split list and pair pass, n-sized ones (and multiples of the search's
 512-particle blocks) belong to the list rebuild, which XLA keeps whole on every device;
 ``hlo_loop_trip_counts``, the iteration counts of its loops (the chunk's steps, and the row-block
-loops of the pair pass and the list search: ceil(rows / 512) when a device runs every block,
-about 1/N of that when each device runs only its own); the number of all-gather, all-reduce and collective-permute instructions; ``n_padded`` and the
-stored list's shard shapes. Per case:
-max_position_difference / max_velocity_difference between 1 and N devices after the same steps
-(0 or round-off), and step_ratio (N-device step_s / 1-device step_s). Per run: the 1-minute load
+loops of the pair pass and the list search: ceil(rows / 512) when a device runs every block, about
+1/N of that when each device runs only its own); the number of all-gather, all-reduce and
+collective-permute instructions; ``n_padded`` and the stored list's shard shapes. Per case:
+max_position_difference / max_velocity_difference between 1 and N devices after the same steps (0
+or round-off), and step_ratio (N-device step_s / 1-device step_s). Per run: the 1-minute load
 average at start and end (the machine may be shared: compare within one report).
 
     python benchmarks/bench_sharding.py [--cases tgv2d,box3d,channel] [--devices 2] [--rounds 3]
@@ -131,7 +131,8 @@ def main():
             for n_dev in (1, a.devices):
                 env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
                 if n_dev > 1:  # host devices for a CPU run; a GPU run ignores the flag
-                    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n_dev}").strip()
+                    flag = f"--xla_force_host_platform_device_count={n_dev}"
+                    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flag).strip()
                 pos = os.path.join(tmp, f"{case}_{n_dev}.npz")
                 cmd = [sys.executable, __file__, "--_one", case, "--_devices", str(n_dev), "--_positions", pos,
                        "--rounds", str(a.rounds), "--chunk", str(a.chunk)]

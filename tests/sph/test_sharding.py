@@ -3,8 +3,8 @@
 The 2-device run is a subprocess (tests/sph/sharded_case.py): XLA_FLAGS must make the devices
 visible before jax is imported. The one-device reference runs here meanwhile. Every case has a
 particle count that 2 does not divide; the slow one uses the cell-list search. Tolerance per
-field (r, v, rho, acc): |two - one| <= tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortices and
-1e-12 for the float64 walled Poiseuille channel.
+field (r, v, rho, acc): |two - one| <= tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for
+the float32 Taylor-Green vortices and 1e-12 for the float64 walled Poiseuille channel.
 """
 
 import os
