@@ -43,7 +43,7 @@ from jaxsph.sph.kernels import Kernel, dw_dr, w
 from jaxsph.sph.state import Params, Static
 
 ETA2_FACTOR = 0.01  # eta^2 = 0.01 h^2 regularises 1/r^2 in the viscous and diffusion terms
-# rows per lax.map step of pair_pass on a CPU: 2.9-3.3x faster than one block of all rows on the 39,304-particle
+# rows per lax.map step of pair_pass on a CPU: 3.0-3.5x faster than one block of all rows on the 39,304-particle
 # 3D box (2 cores); 256-1,024 are within the noise of each other (docs/notes/2026-12-24-sph-pair-pass.md)
 PAIR_BLOCK = 512
 # on an accelerator the blocks are run one after the other too, so they must be large enough to fill
