@@ -9,6 +9,7 @@ devices visible before jax is imported (on CPU: XLA_FLAGS=--xla_force_host_platf
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import sys
@@ -17,37 +18,43 @@ import jax
 import numpy as np
 
 from jaxsph import scenes
+from jaxsph.sph import neighbors
 from jaxsph.sph.integrate import Simulator
 from jaxsph.sph.sharding import ShardedSimulator
 from jaxsph.sph.timestep import choose_dt, time_step_limits
 
-# each has a particle count that 2 does not divide: 225; 63 fluid + 54 wall = 117; 2,209.
-# The first two are small enough for the brute-force list; the third uses the cell-list search.
+# name: (scene builder, float64?, list capacity multiplier). Each has a particle count that 2 does
+# not divide: 225; 63 fluid + 54 wall = 117; 2,209. The small ones use the brute-force list, the
+# 2,209-particle one the cell-list search; with a list only as wide as the fullest row at allocation
+# (multiplier 1), "taylor_green_overflow" overflows and reallocates a wider list mid-run.
 CASES = {
-    "taylor_green": (lambda: scenes.taylor_green(n=15, re=100.0, dtype="float32"), False),
-    "poiseuille": (lambda: scenes.poiseuille(dim=2, n=7, n_periodic=9, dtype="float64"), True),
-    "taylor_green_cells": (lambda: scenes.taylor_green(n=47, re=100.0, dtype="float32"), False),
+    "taylor_green": (lambda: scenes.taylor_green(n=15, re=100.0, dtype="float32"), False, 1.25),
+    "poiseuille": (lambda: scenes.poiseuille(dim=2, n=7, n_periodic=9, dtype="float64"), True, 1.25),
+    "taylor_green_cells": (lambda: scenes.taylor_green(n=47, re=100.0, dtype="float32"), False, 1.25),
+    "taylor_green_overflow": (lambda: scenes.taylor_green(n=15, re=100.0, dtype="float32"), False, 1.0),
 }
 CHUNKS = (25, 25)  # 50 steps in two calls, so the stored (padded) list is carried from one call to the next
 
 
 def run(case: str, devices: int | None) -> dict:
     """The state after 50 steps of ``case`` (numpy arrays); devices None: the one-device Simulator."""
-    build, x64 = CASES[case]
+    build, x64, multiplier = CASES[case]
     with jax.enable_x64(x64):
         sc = build()
         dt = choose_dt(time_step_limits(sc.state, sc.params, sc.static))
+        settings = dataclasses.replace(neighbors.default_settings(sc.static), capacity_multiplier=multiplier)
         if devices is None:
-            sim = Simulator(sc.static, sc.params, dt)
+            sim = Simulator(sc.static, sc.params, dt, settings=settings)
         else:
-            sim = ShardedSimulator(sc.static, sc.params, dt, devices=devices)
+            sim = ShardedSimulator(sc.static, sc.params, dt, settings=settings, devices=devices)
         nbrs = sim.allocate(sc.state)
         state = sc.state
         for k in CHUNKS:
-            state, nbrs, _ = sim.advance(state, nbrs, k)
+            state, nbrs, info = sim.advance(state, nbrs, k)
         P = state.particles
         out = {k: np.asarray(getattr(P, k)) for k in ("r", "v", "rho", "acc")}
-        out.update(t=np.asarray(state.t), step=np.asarray(state.step), n=sc.static.n, width=nbrs.idx.shape[1])
+        out.update(t=np.asarray(state.t), step=np.asarray(state.step), n=sc.static.n, width=nbrs.idx.shape[1],
+                   n_reallocations=info["n_reallocations"])
         if devices is not None:
             out["shard_shapes"] = np.array([s.data.shape for s in nbrs.idx.addressable_shards])
             hlo = sim.chunk_hlo(state, nbrs, CHUNKS[0])

@@ -2,9 +2,10 @@
 
 The 2-device run is a subprocess (tests/sph/sharded_case.py): XLA_FLAGS must make the devices
 visible before jax is imported. The one-device reference runs here meanwhile. Every case has a
-particle count that 2 does not divide; the slow one uses the cell-list search. Tolerance per
-field (r, v, rho, acc): |two - one| <= tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for
-the float32 Taylor-Green vortices and 1e-12 for the float64 walled Poiseuille channel.
+particle count that 2 does not divide; the slow ones use the cell-list search or overflow the
+list (a wider one is allocated mid-run). Tolerance per field (r, v, rho, acc): |two - one| <=
+tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortices and
+1e-12 for the float64 walled Poiseuille channel.
 """
 
 import os
@@ -24,7 +25,7 @@ TOL = {np.dtype(np.float32): 16 * np.finfo(np.float32).eps, np.dtype(np.float64)
 
 
 DEFAULT_CASES = ("poiseuille", "taylor_green")
-SLOW_CASES = ("taylor_green_cells",)  # the cell-list search of larger scenes
+SLOW_CASES = ("taylor_green_cells", "taylor_green_overflow")  # the cell-list search; a list overflow
 
 
 def _start_two_devices(cases, out):
@@ -53,6 +54,9 @@ def two_devices(tmp_path_factory):
 
 def _compare(case, one, two):
     assert int(two["step"]) == int(one["step"]) == 50
+    # the same list reallocations (the overflow case must have had some)
+    assert int(two["n_reallocations"]) == int(one["n_reallocations"])
+    assert int(one["n_reallocations"]) > 0 or not case.endswith("overflow")
     assert two["t"] == pytest.approx(float(one["t"]), rel=1e-12)
     tol = TOL[one["r"].dtype]
     for key in ("r", "v", "rho", "acc"):
@@ -76,7 +80,7 @@ def test_two_devices_equal_one(case, two_devices):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", SLOW_CASES)
-def test_two_devices_equal_one_cell_search(case, tmp_path):
+def test_two_devices_equal_one_slow(case, tmp_path):
     proc, wait = _start_two_devices([case], tmp_path)
     try:
         one = sharded_case.run(case, None)
