@@ -92,6 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the resource estimate and the resolved config; run nothing")
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted run from FILE.ckpt.h5")
+    parser.add_argument("--devices", type=int, default=1, metavar="N",
+                        help="split the fluid's particles over the first N devices (default 1; fluid "
+                             "scenes only; see docs/multi_device.md)")
     parser.add_argument("--force-dt", action="store_true",
                         help="with --resume: continue a coupled run that stopped because an in-run "
                              "time-step limit (contact range / damping) fell below dt; those checks "
@@ -110,6 +113,8 @@ def main(args) -> int:
     cfg = load_config(args.config, overrides=args.set)
     quiet = getattr(args, "quiet", False)
     say = (lambda *a: None) if quiet else (lambda msg: print(msg, flush=True))
+    if args.devices < 1:
+        raise ConfigError(f"--devices: must be a positive number of devices, got {args.devices}")
     if args.resume and args.overwrite:
         raise ConfigError("--resume and --overwrite exclude each other")
     force_dt = getattr(args, "force_dt", False)
@@ -135,9 +140,9 @@ def main(args) -> int:
     paths = jio.OutputPaths.for_output(out)
     with resources.OutputLock(paths.final), _sigterm_as_interrupt():
         if args.resume:
-            return _resume(cfg, paths, say=say, quiet=quiet, force_dt=force_dt)
+            return _resume(cfg, paths, say=say, quiet=quiet, force_dt=force_dt, devices=args.devices)
         _check_fresh_start(paths, overwrite=args.overwrite)
-        return _fresh(cfg, paths, say=say, quiet=quiet)
+        return _fresh(cfg, paths, say=say, quiet=quiet, devices=args.devices)
 
 
 _SIGTERM_SEEN = threading.Event()
@@ -285,13 +290,19 @@ def _max_colloid_speed(cs):
     return jnp.sqrt(jnp.max(jnp.sum(cs.colloids.V ** 2, axis=-1)))
 
 
-def _make_runner(scene, dt):
-    """The stepping driver for a fluid ``Scene`` or a ``ColloidScene``."""
+def _make_runner(scene, dt, devices: int = 1):
+    """The stepping driver for a fluid ``Scene`` (over ``devices`` devices) or a ``ColloidScene``."""
     from jaxsph.sph.integrate import Simulator
     from jaxsph.colloids.rigid import ColloidScene
 
     if isinstance(scene, ColloidScene):
+        if devices > 1:
+            raise ConfigError(f"--devices {devices}: scenes with rigid colloids run on one device")
         return _CoupledRun(scene, dt)
+    if devices > 1:
+        from jaxsph.sph.sharding import ShardedSimulator
+
+        return ShardedSimulator(scene.static, scene.params, dt, devices=devices)
     return Simulator(scene.static, scene.params, dt)
 
 
@@ -336,7 +347,7 @@ def _describe_scene(cfg, static, state) -> str:
             f"{sim.particles.r.dtype}")
 
 
-def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
+def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, devices: int = 1) -> int:
     from jaxsph.sph.timestep import choose_dt
 
     scene = _build_scene(cfg)
@@ -345,7 +356,7 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
     say(_describe_scene(cfg, static, scene.state))
     # The force limit needs the accelerations of the initial state: prime it first. dt is
     # a traced argument of the Simulator's chunk, so setting it afterwards is safe.
-    sim = _make_runner(scene, 1.0)
+    sim = _make_runner(scene, 1.0, devices)
     nbrs = sim.allocate(scene.state)
     state = sim.prime(scene.state, nbrs)
     limits = _limits(sim, state)
@@ -377,7 +388,8 @@ def _fresh(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool) -> int:
                  ckpt_step=0, quiet=quiet, say=say)
 
 
-def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_dt: bool = False) -> int:
+def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_dt: bool = False,
+            devices: int = 1) -> int:
     if not (paths.checkpoint.exists() or jck.spare_path(paths.checkpoint).exists()):
         if paths.final.exists() and jio.is_complete(paths.final):
             _same_config(cfg, _stored_config(paths.final), where=str(paths.final))
@@ -418,7 +430,7 @@ def _resume(cfg: RunConfig, paths: jio.OutputPaths, *, say, quiet: bool, force_d
     say(f"resuming from {paths.checkpoint} at step {ckpt.step} of {ckpt.n_steps} "
         f"(t = {float(jio.fluid_state(state).t):.6g} s, dt = {ckpt.dt:.6g} s)")
     # every refusal comes before the partial output is reopened, so that it keeps its status
-    sim = _make_runner(scene, ckpt.dt)
+    sim = _make_runner(scene, ckpt.dt, devices)
     switch_off = False
     if isinstance(sim, _CoupledRun):
         if ckpt.extra.get("colloid_setup_sha256") != sim.setup_fingerprint():

@@ -279,3 +279,34 @@ def test_x64_is_accepted_before_or_after_the_subcommand(monkeypatch, argv):
     assert cli.main(argv) == 0
     want = "--x64" in argv
     assert seen == {"x64": want, "configured_x64": want}
+
+
+def test_devices_option_gives_the_one_device_result(tmp_path):
+    """`jaxsph run --devices 2` (2 host CPU devices) writes the same snapshots as one device, to
+    round-off (the two programs may sum the pair terms in another order);
+    more devices than visible, and --devices 0, are one-line errors."""
+    cfg = tmp_path / "tg.toml"
+    cfg.write_text(SMALL.format(t_end=0.02, dt="", snap=5, ckpt=100))
+    code = (
+        "import sys\nfrom jaxsph.cli import main\n"
+        f"a = main(['run', {str(cfg)!r}, '--out', {str(tmp_path / 'one.h5')!r}, '--quiet'])\n"
+        f"b = main(['run', {str(cfg)!r}, '--out', {str(tmp_path / 'two.h5')!r}, '--quiet', '--devices', '2'])\n"
+        f"c = main(['run', {str(cfg)!r}, '--out', {str(tmp_path / 'three.h5')!r}, '--quiet', '--devices', '3'])\n"
+        "print('RC', a, b, c)\n")
+    env = dict(__import__("os").environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert "RC 0 0 2" in res.stdout, res.stdout + res.stderr
+    err = [ln for ln in res.stderr.splitlines() if "error" in ln]
+    assert len(err) == 1 and "devices" in err[0] and "Traceback" not in res.stderr, res.stderr
+    assert not (tmp_path / "three.h5").exists() and not (tmp_path / "three.h5.partial").exists()
+    with h5py.File(tmp_path / "one.h5") as f1, h5py.File(tmp_path / "two.h5") as f2:
+        assert f1["r"].shape == f2["r"].shape and f1["r"].shape[0] >= 2
+        ulp16 = 16 * np.finfo(np.float32).eps
+        for name in ("r", "v", "rho"):  # equal within round-off: 16 float32 ulp of the field's scale
+            a, b = f1[name][()], f2[name][()]
+            np.testing.assert_allclose(b, a, rtol=0, atol=ulp16 * np.abs(a).max())
+        # p = c0^2 (rho - rho0) (Tait, linearised) carries rho's round-off times c0^2
+        c0 = float(f1["params/c0"][()])
+        np.testing.assert_allclose(f2["p"][()], f1["p"][()], rtol=0,
+                                   atol=ulp16 * c0**2 * np.abs(f1["rho"][()]).max())
+    assert run_cli(["run", str(cfg), "--out", str(tmp_path / "z.h5"), "--devices", "0"]) == 2
