@@ -1,7 +1,7 @@
 """Neighbour-list rebuild benchmark: jaxsph's cell search against jax-md's, side by side (JSON).
 
-Scenes: the paper's 3D roller scene (examples/roller_ensemble_wendland.toml: 40,768 particles,
-Wendland C2, list radius 2.17 in units of a) and the 3D periodic fluid box of bench_fluid.py
+Scenes: the paper's 3D roller scene (examples/roller_ensemble.toml with kernel = "wendland_c2":
+40,768 particles) and the 3D periodic fluid box of bench_fluid.py
 (39,304 particles, cubic spline). For each, both rebuilds start from the same allocated list;
 positions get a random kick of 0.01 (so the rebuild is real) and the reference position is set
 far away so that every call rebuilds. Reported: compile_s (first call minus a steady one),

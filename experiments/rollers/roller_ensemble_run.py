@@ -1,9 +1,10 @@
 """Summary of a full-model run of the paper's 3D roller scene (40,768 particles): how far it gets
 in physical time on 2 cores, and its wall time.
 
-Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland kernel):
+Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland kernel at
+h = 1.3 dx, its default then):
 
-    jaxsph run examples/roller_ensemble_wendland.toml --out ensemble_w.h5
+    jaxsph run examples/roller_ensemble.toml --set scene.kernel=wendland_c2 --out ensemble_w.h5
 
 then summarise it (a partial ``ensemble_w.h5.partial`` of a run still going works too):
 

@@ -105,7 +105,6 @@ def test_colloid_scene_bad_option_exit_2(tmp_path, capsys, key, value, match):
 
 @pytest.mark.parametrize("name,scene", [("single_roller.toml", "single_roller"),
                                         ("roller_ensemble.toml", "roller_ensemble"),
-                                        ("roller_ensemble_wendland.toml", "roller_ensemble"),
                                         ("single_roller_friction.toml", "single_roller")])
 def test_bundled_colloid_examples_are_valid_configs(name, scene):
     from pathlib import Path

@@ -1,5 +1,5 @@
 """Analysis of a full-model roller-ensemble run: the `jaxsph run` output of
-``scenes.roller_cases.roller_ensemble`` (e.g. ``examples/roller_ensemble_wendland.toml``).
+``scenes.roller_cases.roller_ensemble`` (e.g. ``examples/roller_ensemble.toml``).
 
     summary = analyse_run("ensemble.h5")       # a finished or a partial (``.partial``) output
 
