@@ -14,27 +14,9 @@ from jaxsph import cli
 from jaxsph import export as jex
 from jaxsph import io as jio
 
-# a small 2D scene with one free colloid (nondimensional): snapshots at steps 0, 10, 20, 30
-SED = """
-[scene]
-name = "sedimentation"
-n_radius = 3
-box_ratio = 6.0
-[time]
-t_end = 0.3
-dt = 0.01
-[output]
-snapshot_every = 10
-checkpoint_every = 20
-"""
-
-
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    d = tmp_path_factory.mktemp("export")
-    (d / "sed.toml").write_text(SED)
-    assert cli.main(["run", str(d / "sed.toml"), "--out", str(d / "sed.h5")]) == 0
-    return d / "sed.h5"
+def run(colloid_run):
+    return colloid_run
 
 
 def _csv(path):

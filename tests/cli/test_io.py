@@ -32,21 +32,6 @@ checkpoint_every = 20
 UNITS = {"time": "s", "step": "1", "r": "m", "v": "m/s", "rho": "kg/m^3", "p": "Pa", "kind": "1",
          "mass": "kg/m"}  # a 2D scene: mass per unit length
 
-# a small 2D colloid scene (nondimensional): 30 steps, snapshots at steps 0, 10, 20, 30
-SED = """
-[scene]
-name = "sedimentation"
-n_radius = 3
-box_ratio = 6.0
-[time]
-t_end = 0.3
-dt = 0.01
-[output]
-snapshot_every = 10
-checkpoint_every = 20
-"""
-
-
 def run_cli(argv):
     return cli.main(argv)
 
@@ -59,15 +44,6 @@ def finished_run(tmp_path_factory):
     rc = run_cli(["run", str(d / "cfg.toml"), "--out", str(d / "out.h5"), "--quiet"])
     assert rc == 0
     return d
-
-
-@pytest.fixture(scope="module")
-def colloid_run(tmp_path_factory):
-    """One small complete run of a scene with one free colloid."""
-    d = tmp_path_factory.mktemp("colloid_run")
-    (d / "sed.toml").write_text(SED)
-    assert run_cli(["run", str(d / "sed.toml"), "--out", str(d / "sed.h5")]) == 0
-    return d / "sed.h5"
 
 
 def test_schema_and_units(finished_run):
@@ -380,7 +356,7 @@ def test_checkpoint_round_trip_and_atomic_replace(tmp_path, monkeypatch):
     # a write that dies half-way leaves the previous checkpoint intact and readable
     s2, _ = _toy(t=0.9, step=9, seed=2)
 
-    def boom(group, params):
+    def boom(*args):
         raise KeyboardInterrupt("killed mid-write")
 
     monkeypatch.setattr(jck, "_write_params", boom)
