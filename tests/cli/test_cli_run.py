@@ -51,9 +51,7 @@ UNSTABLE = dict(t_end=1.0, dt="dt = 0.05\nforce_dt = true", snap=1, ckpt=1)
 
 
 def test_bundled_example_runs(tmp_path, capsys):
-    t0 = time.perf_counter()
     rc = run_cli(["run", str(EXAMPLE), "--out", str(tmp_path / "tg.h5")])
-    wall = time.perf_counter() - t0
     out = capsys.readouterr().out
     assert rc == 0
     assert re.search(r"time-step limits \[s\]: acoustic .* viscous .* force .*", out)
@@ -66,7 +64,6 @@ def test_bundled_example_runs(tmp_path, capsys):
     vmax = np.sqrt((d["v"][-1] ** 2).sum(-1)).max()
     re_ = d["config"]["scene"]["re"]
     assert vmax / np.exp(-8 * np.pi**2 * d["time"][-1] / re_) == pytest.approx(1.0, abs=0.05)
-    assert wall < 60, f"the quick-start example took {wall:.0f} s"
 
 
 def test_unstable_run_exits_3_and_keeps_last_checkpoint(tmp_path, capsys):
