@@ -116,11 +116,18 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int | None = No
     slices of ``rows`` (a tuple of (n_rows, ...) arrays), j the tuple of ``cols`` ((N,) per-particle
     arrays) gathered at the block's neighbours, (B, K) each (0 at padding). Returns fn's pytree
     for all rows, (n_rows, ...).
+
+    Under a context mesh with a ``"particles"`` axis of S devices (``sharding.ShardedSimulator``)
+    the blocks are laid out (S, blocks per device, block) and the block loop is vmapped over S,
+    so that XLA can give each device its own blocks (a loop's iterations it cannot split).
     """
     n_rows, _ = pairs.idx.shape
     n_all, dim = pairs.r.shape
-    size = max(1, min(block or block_rows(), n_rows))
-    n_blocks = -(-n_rows // size)
+    mesh = jax.sharding.get_abstract_mesh()
+    splits = 1 if mesh.empty else mesh.shape.get("particles", 1)
+    per_split = -(-n_rows // splits)
+    size = max(1, min(block or block_rows(), per_split))
+    n_blocks = splits * -(-per_split // size)
     extra = n_blocks * size - n_rows
 
     def by_block(x, fill=None):
@@ -129,7 +136,7 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int | None = No
         pad = jnp.full((extra,) + x.shape[1:], fill, x.dtype) if fill is not None else jnp.broadcast_to(
             x[:1], (extra,) + x.shape[1:])
         x = jnp.concatenate([x, pad]) if extra else x
-        return x.reshape((n_blocks, size) + x.shape[1:])
+        return x.reshape((splits, n_blocks // splits, size) + x.shape[1:])
 
     # one zero row at index N: padded list slots gather zeros without a bounds check
     tables = tuple(jnp.concatenate([c, jnp.zeros((1,), c.dtype)]) for c in components(pairs.r) + tuple(cols))
@@ -149,8 +156,9 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int | None = No
         wv = jnp.where(mask, w(pairs.kernel, r, pairs.h, dim), 0.0)
         return fn(BlockPairs(mask, idx, tuple(dr), r2, gs, wv), i, tuple(gathered[dim:]))
 
-    out = jax.lax.map(one, (by_block(pairs.idx, n_all), by_block(pairs.r_rows), tuple(by_block(x) for x in rows)))
-    return jax.tree.map(lambda o: o.reshape((n_blocks * size,) + o.shape[2:])[:n_rows], out)
+    out = jax.vmap(lambda xs: jax.lax.map(one, xs))(
+        (by_block(pairs.idx, n_all), by_block(pairs.r_rows), tuple(by_block(x) for x in rows)))
+    return jax.tree.map(lambda o: o.reshape((n_blocks * size,) + o.shape[3:])[:n_rows], out)
 
 
 def _sum_k(x):
