@@ -76,8 +76,7 @@ def compilation_cache_dir():
     ``$XDG_CACHE_HOME/jaxsph/xla`` (``~/.cache/jaxsph/xla``). A ``JAX_COMPILATION_CACHE_DIR``
     the user set already is left to jax. Compilations over a second are stored (keyed by the
     program, jax version and flags), so a repeated command loads them: the bundled
-    calibration compiles for 19 s on 2 cores the first time and 2 s after
-    (benchmarks/bench_main_job.py).
+    calibration takes ~19 s end to end the first time and ~9 s after on 2 cores.
     """
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return None
