@@ -52,7 +52,7 @@ def run_campaign(camp: Campaign, *, progress=True, data=None, dtype=None) -> tup
     f = camp.fit
     trace = fit(prob.loss, camp.specs, method=f["method"], steps=f["steps"],
                 learning_rate=f["learning_rate"], clip_norm=f["clip_norm"], tol=f["tol"],
-                gtol=f.get("gtol", 0.0), progress=progress, desc=f"calibrate {camp.name}")
+                gtol=f["gtol"], progress=progress, desc=f"calibrate {camp.name}")
     values, hist, converged = trace.values, trace.loss_history, trace.converged
     names = [s.name for s in camp.specs]
     # residuals, Jacobian and prediction at the fit, and the prediction at the start values,
