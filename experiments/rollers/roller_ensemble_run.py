@@ -1,20 +1,24 @@
 """Summary of a full-model run of the paper's 3D roller scene (40,768 particles): how far it gets
-in physical time on 2 cores, and its wall time.
+in physical time on 2 cores, its wall time, and its observables per field period.
 
-Run the scene first (about 2 h 10 min on the 2-core machine with the Wendland kernel at
-h = 1.3 dx, its default then):
+Run the scene first, e.g. for 100 field periods with a time step that puts 640 steps in a period
+(so that snapshots every 160 steps fall at the same four phases of every period):
 
-    jaxsph run examples/roller_ensemble.toml --set scene.kernel=wendland_c2 --out ensemble_w.h5
+    jaxsph run examples/roller_ensemble.toml --set time.t_end=186.40116721159354 \
+        --set time.dt=0.0029125182376811 --set output.snapshot_every=160 \
+        --set output.checkpoint_every=1600 --out ensemble100.h5
 
-then summarise it (a partial ``ensemble_w.h5.partial`` of a run still going works too):
+(when a contact time-step limit stops it, continue with ``--resume --force-dt``), then summarise it
+(a partial ``ensemble100.h5.partial`` of a run still going works too):
 
-    python experiments/rollers/roller_ensemble_run.py ensemble_w.h5 [--skip 1] [--out JSON] [--png PNG]
+    python experiments/rollers/roller_ensemble_run.py ensemble100.h5 [--skip 1] [--out JSON] [--png PNG]
 
 Prints one JSON object (``experiments/_report.py``): the run (particles, dt, steps, periods done,
 wall time = finished - created), and ``jaxsph.analysis.ensemble.analyse_run``'s means after the first
 ``--skip`` field periods and over the second half of the rest (phi_R, centre speed / (omega a),
 spin / omega, slipping factor, heights and lift, closest approach, stroboscopic cos(theta)),
-plus the per-snapshot series. ``--png`` plots phi_R, slip and the heights against t / T.
+the same per whole period (``per_period``), plus the per-snapshot series. ``--png`` plots phi_R,
+slip and the heights against t / T.
 """
 
 from __future__ import annotations

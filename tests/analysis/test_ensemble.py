@@ -76,7 +76,18 @@ def test_ensemble_analysis_matches_a_direct_computation(tiny_run):
     assert s["stroboscopic"]["frames"] == 1
     k = int(np.argmin(np.abs(d["time"] * f - 1.0)))
     m = _quat_rotate(col["orient"][k], np.asarray(sc.bodies.moment_body, float))
-    assert s["stroboscopic"]["mean"] == pytest.approx(np.mean(m[:, 2] / np.linalg.norm(m, axis=1)), abs=1e-5)
+    cz = m[:, 2] / np.linalg.norm(m, axis=1)
+    assert s["stroboscopic"]["mean"] == pytest.approx(np.mean(cz), abs=1e-5)
+    # per period: the one whole period holds the snapshots at t f = 0, 1/4, 1/2, 3/4 and ends at
+    # the zero crossing t f = 1
+    (row,) = s["per_period"]
+    first = (d["time"] * f) < 1.0 - 0.02
+    assert row["period"] == 1 and row["snapshots"] == int(first.sum()) == 4
+    assert row["phi_R"] == pytest.approx(np.mean(s["series"]["phi_R"][:4]), abs=1e-7)
+    assert row["height_max"] == pytest.approx(max(s["series"]["height_max"][:4]), abs=1e-7)
+    assert row["slip_along"] == pytest.approx(np.mean(s["series"]["slip_along"][:4]), abs=1e-7)
+    assert row["cos_theta_mean"] == pytest.approx(np.mean(cz), abs=1e-5)
+    assert row["cos_theta_std"] == pytest.approx(np.std(cz), abs=1e-5)
 
 
 def test_ensemble_analysis_refuses_a_file_without_colloids(tmp_path):

@@ -212,16 +212,19 @@ def test_contact_without_lubrication_has_finite_gradients():
 
 
 # ----------------------------------------------------------------------------- gradients
-def test_roller_displacement_gradients_match_finite_differences(x64):
+@pytest.mark.parametrize("remat", [True, 7])
+def test_roller_displacement_gradients_match_finite_differences(x64, remat):
     """d(displacement along the heading after 100 steps)/d(B0, nu), coarse 3D roller
-    (a = 2 dx, 4 x 4 x 2.5 a box: 704 particles), float64, against central differences."""
+    (a = 2 dx, 4 x 4 x 2.5 a box: 704 particles), float64, against central differences; with a
+    checkpoint every step and with two-level checkpoints of 7 steps (14 segments and a
+    remainder of 2)."""
 
     sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype="float64")
     drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
     dt, _ = roller_dt(sc, drv)
     nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
                               sc.state.sim.particles.r, extra_capacity=8)
-    roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 100, remat=True)
+    roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 100, remat=remat)
     u = jnp.asarray([math.cos(math.pi / 6), math.sin(math.pi / 6)])
 
     def disp(b0, nu):
@@ -241,6 +244,33 @@ def test_roller_displacement_gradients_match_finite_differences(x64):
         fd = (float(f(*hi)[0]) - float(f(*lo)[0])) / (2 * eps)
         assert abs(fd) > 1e-5
         assert abs(float(grads[i]) - fd) <= 1e-3 * abs(fd), (i, float(grads[i]), fd)
+
+
+def _displacement_gradient(dtype: str, steps: int = 20):
+    """d(mean x displacement after ``steps``)/d(B0, nu) of the coarse walled roller, in ``dtype``."""
+    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype=dtype)
+    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
+    dt, _ = roller_dt(sc, drv)
+    nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
+                              sc.state.sim.particles.r, extra_capacity=8)
+    roll = rigid.make_coupled_rollout(sc.static, sc.bodies, steps, remat=True)
+
+    def disp(b0, nu):
+        cs, _, _ = roll(sc.state, nbrs, sc.params._replace(nu=nu), sc.ext._replace(b0=b0), dt)
+        return jnp.mean(cs.colloids.R[:, 0] - sc.state.colloids.R[:, 0])
+
+    return np.asarray(jax.jit(jax.grad(disp, argnums=(0, 1)))(sc.ext.b0, sc.params.nu), float)
+
+
+def test_float32_gradients_through_walls_are_finite_and_match_float64():
+    """A wall particle at the very edge of its fluid's reach (kernel weights summing to ~1e-30)
+    made d(1/sum_w) overflow in float32, so every gradient through a walled scene was NaN
+    from the fourth step on. The float32 gradient must be finite and agree with float64's."""
+    g32 = _displacement_gradient("float32")
+    with jax.enable_x64(True):
+        g64 = _displacement_gradient("float64")
+    assert np.all(np.isfinite(g32)) and np.all(np.abs(g64) > 1e-7), (g32, g64)
+    np.testing.assert_allclose(g32, g64, rtol=1e-3)
 
 
 # ----------------------------------------------------------------------------- physics (slow)

@@ -7,6 +7,7 @@ import pytest
 
 from jaxsph import scenes
 from jaxsph.sph import fluid, neighbors
+from jaxsph.sph.boundaries import EMPTY_WEIGHT
 from jaxsph.sph.fluid import ETA2_FACTOR, Pairs, pair_pass, tait_pressure
 from jaxsph.sph.integrate import make_rollout, make_terms
 from jaxsph.sph.kernels import dw_dr, get_kernel, w
@@ -83,7 +84,9 @@ def test_fluid_rates_match_brute_force_sums(x64):
 
 def test_walls_and_fluid_next_to_them_match_brute_force_sums(x64):
     """2D hydrostatic tank off its lattice: the Adami wall pressure and ghost velocity (fluid
-    neighbours only) and the fluid accelerations they feed agree with all-pairs sums."""
+    neighbours only) and the fluid accelerations they feed agree with all-pairs sums. A wall
+    particle whose fluid weights sum to at most EMPTY_WEIGHT W(0) counts as having no fluid;
+    the jitter puts some there (between 0 and the threshold), so that rule is checked too."""
     sc = scenes.hydrostatic(dim=2, n=12, nu=1e-2, dtype="float64")
     st, prm = sc.static, sc.params
     P = _perturbed(sc, jitter=0.05)
@@ -98,8 +101,10 @@ def test_walls_and_fluid_next_to_them_match_brute_force_sums(x64):
     wv, gs = _kernel_np(sc, d, inside)
     wf = wv[nf:, :nf]  # wall rows, fluid columns
     sw = wf.sum(1)
-    wet = sw > 0
+    w0 = float(w(get_kernel(st.kernel), 0.0, float(prm.h), st.dim))
+    wet = sw > EMPTY_WEIGHT * w0
     assert wet.sum() > 10 and (~wet).sum() > 10  # both kinds of wall particle are present
+    assert np.sum((sw > 0) & ~wet) > 0  # and some at the edge of their fluid's reach
     p_w = np.where(wet, (wf @ p[:nf] + np.einsum("wf,f,wfd->wd", wf, rho[:nf], dr[nf:, :nf]) @ g)
                    / np.where(wet, sw, 1), float(prm.p_background))
     v_w = np.where(wet[:, None], 2 * v[nf:] - (wf @ v[:nf]) / np.where(wet, sw, 1)[:, None], v[nf:])

@@ -4,8 +4,13 @@ The 2-device run is a subprocess (tests/sph/sharded_case.py): XLA_FLAGS must mak
 visible before jax is imported. The one-device reference runs here meanwhile. Every case has a
 particle count that 2 does not divide; the slow ones use the cell-list search or overflow the
 list (a wider one is allocated mid-run). Tolerance per field (r, v, rho, acc): |two - one| <=
-tol x max |one|, tol = 16 float32 ulp (16 x 1.19e-7) for the float32 Taylor-Green vortices and
-1e-12 for the float64 walled Poiseuille channel.
+tol x max |one|, tol = 64 float32 ulp (64 x 1.19e-7) for the float32 Taylor-Green vortices and
+1e-12 for the float64 walled Poiseuille channel; 16 times that for the acceleration, a sum of
+pressure terms far larger than itself. The one-device program loops over its blocks directly and
+the sharded one through a vmap over the devices, which XLA fuses differently, so their sums round
+differently: two one-device programs that differ only so (the loop with and without a vmap of
+one) end the 50 float32 Taylor-Green steps 2 ulp apart in r, 21 in v, 4 in rho and 449 in acc.
+A missing halo or a wrongly split row would be off by orders of magnitude more.
 """
 
 import os
@@ -21,7 +26,7 @@ from jaxsph.errors import ConfigError
 from jaxsph.sph.sharding import select_devices
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TOL = {np.dtype(np.float32): 16 * np.finfo(np.float32).eps, np.dtype(np.float64): 1e-12}
+TOL = {np.dtype(np.float32): 64 * np.finfo(np.float32).eps, np.dtype(np.float64): 1e-12}
 
 
 DEFAULT_CASES = ("poiseuille", "taylor_green")
@@ -58,8 +63,8 @@ def _compare(case, one, two):
     assert int(two["n_reallocations"]) == int(one["n_reallocations"])
     assert int(one["n_reallocations"]) > 0 or not case.endswith("overflow")
     assert two["t"] == pytest.approx(float(one["t"]), rel=1e-12)
-    tol = TOL[one["r"].dtype]
     for key in ("r", "v", "rho", "acc"):
+        tol = TOL[one["r"].dtype] * (16 if key == "acc" else 1)
         assert two[key].shape == one[key].shape and two[key].dtype == one[key].dtype
         scale = np.max(np.abs(one[key]))
         assert scale > 0, key

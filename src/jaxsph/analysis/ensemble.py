@@ -23,6 +23,12 @@ Per snapshot:
     (snapshots at t f within 0.02 of an integer, ``observables.stroboscopic_frames``), with the
     number of bands (``observables.count_bands``) and the phase-locked fraction.
 
+Per whole field period k (``per_period``, snapshots with k <= t f < k + 1, a snapshot at a
+zero crossing opening the period it starts): the means of
+``phi_R``, ``abs_phi_R``, ``slip_along``, ``speed_over_wa``, ``height_mean``, ``climbed``, the
+highest centre ``height_max``, and the stroboscopic ``cos_theta`` (mean and spread over the
+rollers) at the zero crossing that ends the period, where a snapshot falls on it.
+
 ``wall_s``: finished - created of the output (None for a partial file; a resumed run counts
 the time it was stopped too).
 """
@@ -41,6 +47,7 @@ from jaxsph.errors import InputError
 # jaxsph.scenes and jaxsph.colloids (which load the SPH code and jax-md) are imported inside the
 # functions that need them: ``import jaxsph.analysis`` stays light for the reduced-model paths.
 
+STROBE_TOL = 0.02  # periods: a snapshot within this of an integer t f is at a zero crossing
 CLIMBED = 1.5  # centre height / a above which a roller is counted as off the wall (on a neighbour)
 
 
@@ -81,6 +88,27 @@ def _min_gap(R, box, radius):
     return float(np.min(np.where(np.asarray(mask), np.asarray(dist), np.inf)) / (2 * radius))
 
 
+def _per_period(phase, fields: dict, cz, strobe) -> list:
+    """One row per whole period k of the snapshot phases t f (module docstring): the means of
+    each (snapshots,) series in ``fields`` over k - tol <= t f < k + 1 - tol (tol = STROBE_TOL), and the stroboscopic
+    cos(theta) (cz: (snapshots, rollers)) at the zero crossing t f = k + 1 if a frame is there."""
+    rows = []
+    tol = STROBE_TOL  # a snapshot this close to a zero crossing opens the period it starts
+    last = float(phase[-1])
+    for k in range(int(math.floor(last + tol))):
+        m = (phase >= k - tol) & (phase < k + 1 - tol)
+        if not m.any():
+            continue
+        row = dict(period=k + 1, snapshots=int(m.sum()))
+        row.update({key: (float(v[m].max()) if key == "height_max" else float(v[m].mean())) for key, v in fields.items()})
+        at_end = [i for i in strobe if round(float(phase[i])) == k + 1]
+        if at_end:
+            c = cz[at_end[0]]
+            row.update(cos_theta_mean=float(c.mean()), cos_theta_std=float(c.std()))
+        rows.append(row)
+    return rows
+
+
 def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     """Observables of a roller-ensemble output (module docstring); ``skip_periods``: the start-up
     left out of the means (the ``late`` entries average the second half of what is left).
@@ -108,7 +136,7 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
     mb = np.asarray(sc.bodies.moment_body, np.float64)
     mw = np.stack([np.einsum("nij,nj->ni", np.asarray(rigid.rotation(q[k], 3)), mb) for k in range(len(t))])
     cz = mw[..., 2] / np.linalg.norm(mw, axis=-1)
-    strobe = np.asarray(obs.stroboscopic_frames(t, f))
+    strobe = strobe_all = np.asarray(obs.stroboscopic_frames(t, f, tol=STROBE_TOL))
     gap = np.array([_min_gap(R[k], box, a) for k in range(len(t))])
     series = dict(t=t.tolist(), t_over_T=(t * f).tolist(), phi_R=phi.tolist(),
                   speed_over_wa=(v_par.mean(1) / (w * a)).tolist(), spin_over_w=(om_par.mean(1) / w).tolist(),
@@ -138,6 +166,9 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
         strobe_stats.update(mean=float(cs.mean()), bands=int(obs.count_bands(cs.ravel())[0]))
     if cs.shape[0] >= 2:  # the lock is a spread over periods
         strobe_stats.update(locked_fraction=float(np.mean(np.asarray(obs.phase_locked(cs)))))
+    per_period = _per_period(t * f, dict(phi_R=phi, abs_phi_R=np.abs(phi), slip_along=np.asarray(series["slip_along"]),
+                                         speed_over_wa=v_par.mean(1) / (w * a), height_mean=hz.mean(1),
+                                         climbed=np.mean(hz > CLIMBED, 1), height_max=hz.max(1)), cz, strobe_all)
     att = d["attrs"]
     wall = None
     if att.get("created") and att.get("finished"):
@@ -148,4 +179,5 @@ def analyse_run(path, *, skip_periods: float = 1.0, scene=None) -> dict:
                 dt=att.get("dt"), n_steps=att.get("n_steps"), steps_done=int(d["step"][-1]),
                 complete=bool(att.get("complete", False)), created=att.get("created"), finished=att.get("finished"), wall_s=wall,
                 freq=f, period=1.0 / f, periods_done=float(t[-1] * f), radius=a, s_rest=s_rest,
-                after_start=means(keep), late=means(late), stroboscopic=strobe_stats, series=series)
+                after_start=means(keep), late=means(late), stroboscopic=strobe_stats, per_period=per_period,
+                series=series)

@@ -93,7 +93,7 @@ from jaxsph.sph import neighbors
 from jaxsph.errors import ConfigError, UnstableRunError
 from jaxsph.sph.boundaries import wall_extrapolation
 from jaxsph.sph.fluid import ETA2_FACTOR, Pairs, components, conserve_volume, pair_pass, tait_pressure
-from jaxsph.sph.integrate import Forces, fluid_forces, make_terms
+from jaxsph.sph.integrate import Forces, fluid_forces, make_terms, scan_steps
 from jaxsph.sph.kernels import get_kernel
 from jaxsph.sph.state import COLLOID, Params, SimState, Static
 
@@ -427,20 +427,15 @@ def make_coupled_prime(static: Static, bodies: Bodies):
     return prime
 
 
-def make_coupled_rollout(static: Static, bodies: Bodies, n_steps: int, *, remat: bool = False):
-    """rollout(cstate, nbrs, params, ext, dt) -> (cstate, nbrs, overflow); primes first (idempotent)."""
+def make_coupled_rollout(static: Static, bodies: Bodies, n_steps: int, *, remat: bool | int = False):
+    """rollout(cstate, nbrs, params, ext, dt) -> (cstate, nbrs, overflow); primes first (idempotent).
+    ``remat``: what reverse mode stores (``integrate.scan_steps``)."""
     step = make_coupled_step(static, bodies)
     prime = make_coupled_prime(static, bodies)
-    if remat:
-        step = jax.checkpoint(step)
 
     def rollout(cs, nbrs, params, ext, dt):
         cs = prime(cs, nbrs, params, ext)
-
-        def body(carry, _):
-            return step(*carry, params, ext, dt), None
-
-        (cs, nbrs), _ = jax.lax.scan(body, (cs, nbrs), None, length=n_steps)
+        cs, nbrs = scan_steps(lambda c: step(*c, params, ext, dt), (cs, nbrs), n_steps, remat)
         return cs, nbrs, nbrs.did_buffer_overflow
 
     return rollout

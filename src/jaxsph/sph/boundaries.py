@@ -26,7 +26,16 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxsph.sph.fluid import Pairs, components, pair_pass, tait_density
+from jaxsph.sph.kernels import w
 from jaxsph.sph.state import Params, Static
+
+
+# A wall particle whose fluid neighbours' kernel weights sum to less than this fraction of W(0)
+# counts as having none (it takes the background pressure). Its fluid then sits at the very edge
+# of the kernel's support, where a pair's force is ~1e-7 of its largest; at an exact zero instead,
+# float32 reverse mode overflowed (d(1/sum_w) = -1/sum_w^2 for a sum of ~1e-30) and every
+# gradient through a walled scene came out NaN.
+EMPTY_WEIGHT = 1e-9
 
 
 class WallState(NamedTuple):
@@ -53,7 +62,7 @@ def wall_extrapolation(pairs: Pairs, v_wall, v_all, rho_all, p_all, params: Para
 
     sum_w, sum_wp, sum_wrdr, sum_wv, sum_wdr = pair_pass(
         pairs.fluid_neighbours(static.n_fluid), fn, (), (p_all, rho_all) + components(v_all))
-    has_fluid = sum_w > 0.0
+    has_fluid = sum_w > EMPTY_WEIGHT * w(pairs.kernel, 0.0, pairs.h, dim)
     inv = jnp.where(has_fluid, 1.0 / jnp.where(has_fluid, sum_w, 1.0), 0.0)
     p_w = (sum_wp + sum_wrdr @ params.body_force) * inv
     p_w = jnp.where(has_fluid, p_w, params.p_background)

@@ -156,8 +156,13 @@ def pair_pass(pairs: Pairs, fn, rows: tuple, cols: tuple, block: int | None = No
         wv = jnp.where(mask, w(pairs.kernel, r, pairs.h, dim), 0.0)
         return fn(BlockPairs(mask, idx, tuple(dr), r2, gs, wv), i, tuple(gathered[dim:]))
 
-    out = jax.vmap(lambda xs: jax.lax.map(one, xs))(
-        (by_block(pairs.idx, n_all), by_block(pairs.r_rows), tuple(by_block(x) for x in rows)))
+    # reverse mode recomputes a block's pairs instead of storing them for every block
+    block = jax.checkpoint(one)
+    blocks = (by_block(pairs.idx, n_all), by_block(pairs.r_rows), tuple(by_block(x) for x in rows))
+    if splits == 1:  # a vmap over one split batches every gather in the loop: 3x slower on CPU
+        out = jax.tree.map(lambda o: o[None], jax.lax.map(block, jax.tree.map(lambda x: x[0], blocks)))
+    else:
+        out = jax.vmap(lambda xs: jax.lax.map(block, xs))(blocks)
     return jax.tree.map(lambda o: o.reshape((n_blocks * size,) + o.shape[3:])[:n_rows], out)
 
 

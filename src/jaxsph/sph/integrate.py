@@ -144,28 +144,41 @@ def make_prime(static: Static):
     return prime
 
 
-def make_rollout(static: Static, n_steps: int, *, remat: bool = False):
+def scan_steps(step, carry, n_steps: int, remat: bool | int = False):
+    """``carry`` after ``n_steps`` of ``carry = step(carry)`` in ``lax.scan``, for reverse mode.
+
+    ``remat`` says what the gradient stores: ``False`` every intermediate of every step (fastest,
+    most memory); ``True`` one carry per step, each step recomputed in the backward pass; an int
+    k > 1 one carry every k steps plus, while a segment of k steps is differentiated, one per step
+    of it: about (n_steps / k + k) carries, for one more forward pass. The carry includes the
+    neighbour list (N x width int32: 36 MB a step in the 40,768-particle roller scene), so for
+    long rollouts of big scenes k ~ sqrt(n_steps) is what fits (benchmarks/bench_gradient.py).
+    """
+    def repeat(f, c, n):
+        return jax.lax.scan(lambda c, _: (f(c), None), c, None, length=n)[0]
+
+    if isinstance(remat, bool) or remat <= 1:
+        return repeat(jax.checkpoint(step) if remat else step, carry, n_steps)
+    k = int(remat)
+    inner = jax.checkpoint(step)
+    segment = jax.checkpoint(lambda c: repeat(inner, c, k))
+    return repeat(inner, repeat(segment, carry, n_steps // k), n_steps % k)
+
+
+def make_rollout(static: Static, n_steps: int, *, remat: bool | int = False):
     """rollout(state, nbrs, params, dt) -> (state, nbrs, overflow): n_steps in one lax.scan.
 
     Pure and differentiable (``jax.grad`` w.r.t. ``params``; ``jax.vmap`` over params).
-    The state is primed (a_0 computed) first, which is idempotent. ``remat=True`` wraps each
-    step in ``jax.checkpoint`` so reverse mode stores one state per step, not every
-    intermediate. The caller must check ``overflow``: with a too small neighbour capacity
-    the result is wrong.
+    The state is primed (a_0 computed) first, which is idempotent. ``remat`` trades time for
+    memory in reverse mode (``scan_steps``). The caller must check ``overflow``: with a too
+    small neighbour capacity the result is wrong.
     """
     step = make_step(static)
     prime = make_prime(static)
-    if remat:
-        step = jax.checkpoint(step)
 
     def rollout(state, nbrs, params, dt):
         state = prime(state, nbrs, params)
-
-        def body(carry, _):
-            s, nb = step(*carry, params, dt)
-            return (s, nb), None
-
-        (state, nbrs), _ = jax.lax.scan(body, (state, nbrs), None, length=n_steps)
+        state, nbrs = scan_steps(lambda c: step(*c, params, dt), (state, nbrs), n_steps, remat)
         return state, nbrs, nbrs.did_buffer_overflow
 
     return rollout
