@@ -16,12 +16,13 @@ subprocess.
 
 Reported per variant: allocate_s (first neighbour list), compile_s (first chunk minus the median
 steady chunk), step_s and particle_steps_per_s (median steady chunk), rebuilds_per_step (fluid cases),
-capacity_per_particle (list width); per case: speedup (baseline step_s / current step_s, median
+capacity_per_particle (list width), warm_steps (untimed steps run after the first chunk, so that
+the timed ones see a developed flow: the rollers spun up, the list rebuilt as they move); per case: speedup (baseline step_s / current step_s, median
 of the per-round ratios) and max_position_difference between the two variants after the same
 steps (round-off, grown by the flow); per run: the 1-minute load average at start and end.
 
     python benchmarks/bench_fluid.py [--cases tgv2d,box3d] [--baseline REV] [--rounds 4] [--chunk 25]
-        [--out results.json]
+        [--warm STEPS] [--out results.json]
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def _build(case: str, m: dict):
 
 
 class _Variant:
-    def __init__(self, name, case, mods, chunk):
+    def __init__(self, name, case, mods, chunk, warm=0):
         import jax
 
         self.name, self.chunk, self.walls, self.rebuilds = name, chunk, [], 0
@@ -81,6 +82,9 @@ class _Variant:
         jax.block_until_ready(self.nbrs.idx)
         self.allocate_s = time.perf_counter() - t0
         self.first_chunk_s = self.advance()
+        self.warm_steps = chunk * (-(-warm // chunk))
+        for _ in range(self.warm_steps // chunk):
+            self.advance()
 
     def advance(self):
         import jax
@@ -104,18 +108,19 @@ class _Variant:
                 "allocate_s": self.allocate_s, "compile_s": max(self.first_chunk_s - w, 0.0), "step_s": w / self.chunk,
                 "particle_steps_per_s": self.n * self.chunk / w, "chunk_wall_s": self.walls,
                 "rebuilds_per_step": None if self.rebuilds is None else self.rebuilds / (len(self.walls) * self.chunk),
-                "capacity_per_particle": int(self.nbrs.idx.shape[1])}
+                "capacity_per_particle": int(self.nbrs.idx.shape[1]),
+                "warm_steps": self.warm_steps}
 
 
-def run_case(case: str, baseline_src: str | None, rounds: int, chunk: int) -> dict:
+def run_case(case: str, baseline_src: str | None, rounds: int, chunk: int, warm: int = 0) -> dict:
     variants = []
     if baseline_src:
         sys.path.insert(0, baseline_src)
-        variants.append(_Variant("baseline", case, _import_tree(), chunk))
+        variants.append(_Variant("baseline", case, _import_tree(), chunk, warm))
         sys.path.remove(baseline_src)
         for name in [k for k in sys.modules if k == "jaxsph" or k.startswith("jaxsph.")]:
             del sys.modules[name]
-    variants.append(_Variant("current", case, _import_tree(), chunk))
+    variants.append(_Variant("current", case, _import_tree(), chunk, warm))
     for _ in range(rounds):
         for v in variants:
             v.timed_chunk()
@@ -139,12 +144,13 @@ def main():
     ap.add_argument("--baseline", default=None, help="git revision whose SPH pass is timed beside the working tree's")
     ap.add_argument("--rounds", type=int, default=4, help="timed chunks per variant")
     ap.add_argument("--chunk", type=int, default=25, help="steps per chunk")
+    ap.add_argument("--warm", type=int, default=0, help="untimed steps after the first chunk (rounded up to whole chunks)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--_one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--_src", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a._one:
-        print(json.dumps(run_case(a._one, a._src, a.rounds, a.chunk)))
+        print(json.dumps(run_case(a._one, a._src, a.rounds, a.chunk, a.warm)))
         return
     cases = a.cases.split(",")
     for c in cases:
@@ -159,7 +165,7 @@ def main():
             subprocess.run(["tar", "-x", "-C", tree], input=arch.stdout, check=True)
             src = os.path.join(tree, "src")
         for case in cases:
-            cmd = [sys.executable, __file__, "--_one", case, "--rounds", str(a.rounds), "--chunk", str(a.chunk)]
+            cmd = [sys.executable, __file__, "--_one", case, "--rounds", str(a.rounds), "--chunk", str(a.chunk), "--warm", str(a.warm)]
             cmd += ["--_src", src] if src else []
             out = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
             if out.returncode:

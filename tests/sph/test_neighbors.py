@@ -10,8 +10,8 @@ import pytest
 from jaxsph.sph import neighbors
 
 
-def _static(box, cutoff, n):
-    return types.SimpleNamespace(box=tuple(box), cutoff=cutoff, n=n)
+def _static(box, cutoff, n, n_fluid=None):
+    return types.SimpleNamespace(box=tuple(box), cutoff=cutoff, n=n, n_fluid=n if n_fluid is None else n_fluid)
 
 
 def _sets(idx):
@@ -19,8 +19,8 @@ def _sets(idx):
     return [frozenset(row[row < len(idx)].tolist()) for row in idx]
 
 
-def _lists(box, cutoff, r, rebuild):
-    st = _static(box, cutoff, len(r))
+def _lists(box, cutoff, r, rebuild, n_fluid=None):
+    st = _static(box, cutoff, len(r), n_fluid)
     settings = neighbors.NeighborSettings(skin=0.25 * cutoff, rebuild=rebuild)
     fn = neighbors.make_neighbor_fn(st, settings)
     return fn, fn.allocate(r)
@@ -79,6 +79,40 @@ def test_cell_search_rebuilds_only_past_half_the_skin():
     assert np.array_equal(np.asarray(upd(nb2, hop).reference_position), np.asarray(seam))
 
 
+def _moved(r, which, dist, rng):
+    """r with the particles ``which`` moved by ``dist`` each in random directions."""
+    u = rng.normal(size=(len(which), r.shape[1]))
+    return jnp.asarray(r).at[which].add((dist * u / np.linalg.norm(u, axis=1, keepdims=True)).astype(r.dtype))
+
+
+def test_cell_search_rebuilds_when_a_fluid_fluid_or_fluid_solid_pair_may_close_the_skin():
+    """2,000 fluid particles then 500 solid ones (moving colloid members): solid-solid pairs are
+    never read, so the rule is d_f + max(d_f, d_s) > skin, not max(d) > skin / 2."""
+    box = np.asarray((6.0, 6.0, 6.0))
+    rng = np.random.default_rng(4)
+    r0 = rng.uniform(0, 6, (2500, 3)).astype(np.float32)
+    nf, skin = 2000, 0.25 * 0.9
+    _, nb = _lists(box, 0.9, r0, "jaxsph", n_fluid=nf)
+    upd = jax.jit(neighbors.update)
+    fluid, solid = np.arange(nf), np.arange(nf, 2500)
+    kept = lambda r: np.array_equal(np.asarray(upd(nb, r).reference_position), r0)
+    assert kept(_moved(r0, solid, 0.95 * skin, rng))  # solids alone, far past skin / 2
+    assert not kept(_moved(r0, fluid[:1], 0.55 * skin, rng))  # a fluid pair may have closed it
+    both = _moved(np.asarray(_moved(r0, fluid, 0.2 * skin, rng)), solid, 0.75 * skin, rng)
+    assert kept(both)  # 0.2 + 0.75 of the skin
+    assert not kept(_moved(np.asarray(both), fluid[:1], 0.1 * skin, rng))  # 0.3 + 0.75
+    # the list kept for ``both`` still holds every fluid-fluid and fluid-solid pair in the cutoff
+    r = np.asarray(both)
+    sets = _sets(nb.idx)
+    for i in range(0, 2500, 11):
+        d = r - r[i]
+        d -= box * np.round(d / box)
+        near = set(np.flatnonzero(np.sum(d * d, 1) < 0.9 ** 2).tolist()) - {i}
+        if i >= nf:
+            near = {j for j in near if j < nf}
+        assert near <= sets[i], i
+
+
 def test_cell_search_raises_jax_md_overflow_flags():
     box = np.asarray((6.0, 6.0, 6.0))
     rng = np.random.default_rng(2)
@@ -90,7 +124,8 @@ def test_cell_search_raises_jax_md_overflow_flags():
     assert bool(out.did_buffer_overflow)
     assert int(out.error.code) & int(neighbors.partition.PEC.CELL_LIST_OVERFLOW)
     # a list 10 slots wide: more neighbours than slots, cells within capacity
-    narrow = neighbors._CellSearch(box, 0.9 * 1.25, 0.25 * 0.9, r0, width=10, grow=1.0, multiplier=1.25)
+    narrow = neighbors._CellSearch(box, 0.9 * 1.25, 0.25 * 0.9, r0, width=10, n_fluid=len(r0),
+                                     grow=1.0, multiplier=1.25)
     thin = nb.set(idx=nb.idx[:, :10], update_fn=narrow.update)
     out = jax.jit(neighbors.update)(thin, jnp.asarray(np.mod(r0 + 0.3, box)))
     assert int(out.error.code) == int(neighbors.partition.PEC.NEIGHBOR_LIST_OVERFLOW)

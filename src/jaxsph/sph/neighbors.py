@@ -1,7 +1,13 @@
 """Neighbour lists with a Verlet skin: jax-md's ``partition`` list, rebuilt by a faster cell search.
 
-The list is built for radius ``cutoff + skin`` and only rebuilt when some particle has moved
-more than skin / 2 since the last build, so most steps reuse it. Inside a jitted scan the list
+The list is built for radius ``cutoff + skin`` and only rebuilt when two particles could have
+closed the skin since the last build, so most steps reuse it. jax-md's rule is "some particle
+moved more than skin / 2". The cell-search rebuild uses the pairs the SPH passes read: fluid with
+fluid and fluid with solid (solid rows sum over fluid neighbours only; solid-solid pairs are never
+used), so it rebuilds when d_f + max(d_f, d_s) > skin, with d_f and d_s the largest fluid and solid
+displacements. With walls only (d_s = 0) that is jax-md's rule; a colloid's members, which move
+with its spin faster than the fluid, no longer trigger it alone (220-roller scene: every ~11 steps
+before, see benchmarks/bench_neighbors.py). Inside a jitted scan the list
 is updated with ``nbrs.update(r)``; the overflow flag it raises when the fixed capacity is
 exceeded is checked on the host between chunks (see ``integrate.Simulator``), which then
 reallocates with more room and redoes the chunk.
@@ -89,6 +95,7 @@ class NeighborFn:
         self.box = np.asarray(static.box, dtype=float)
         self.radius = float(static.cutoff + settings.skin)
         self.skin = float(settings.skin)
+        self.n_fluid = int(static.n_fluid)
         self.settings = settings
         self._searches: dict = {}
         from jax_md import partition, space
@@ -104,7 +111,7 @@ class NeighborFn:
             nbrs = self.jaxmd.allocate(r, extra_capacity=extra_capacity)
         if nbrs.cell_list_fn is None or self.settings.rebuild != "jaxsph":
             return nbrs
-        search = _CellSearch(self.box, self.radius, self.skin, np.asarray(r), width=nbrs.idx.shape[1],
+        search = _CellSearch(self.box, self.radius, self.skin, np.asarray(r), width=nbrs.idx.shape[1], n_fluid=self.n_fluid,
                              grow=1.0 + extra_capacity / max(nbrs.idx.shape[1] - extra_capacity, 1),
                              multiplier=self.settings.capacity_multiplier)
         # one search object per (capacity, width): the update function is a static field of the
@@ -167,7 +174,7 @@ class _CellSearch:
     more than ``width`` neighbours, sets jax-md's overflow bits so the simulator reallocates
     and redoes the chunk."""
 
-    def __init__(self, box, radius, skin, r0, *, width, grow, multiplier):
+    def __init__(self, box, radius, skin, r0, *, width, n_fluid, grow, multiplier):
         self.n = np.floor(2.0 * box / radius).astype(int)
         if np.any(self.n < 5):
             raise ValueError(f"box {tuple(box)} too small for a cell search of radius {radius:.4g} "
@@ -176,7 +183,7 @@ class _CellSearch:
         self.offsets = np.array(list(itertools.product(range(-2, 3), repeat=dim)), np.int32)
         self.strides = np.array([int(np.prod(self.n[a + 1:])) for a in range(dim)], np.int32)
         self.box, self.radius, self.width = box, float(radius), int(width)
-        self.threshold_sq = (0.5 * skin) ** 2
+        self.skin, self.n_fluid = float(skin), int(n_fluid)
         fullest = int(np.bincount(self._cell_ids_np(r0), minlength=int(np.prod(self.n))).max())
         self.capacity = int(math.ceil(fullest * multiplier * grow)) + 1
 
@@ -185,11 +192,15 @@ class _CellSearch:
         return q @ self.strides
 
     def update(self, r, nbrs, **kwargs):
-        """jax-md's update contract: rebuild when a particle moved more than skin / 2."""
+        """jax-md's update contract; rebuild when a fluid-fluid or fluid-solid pair may have
+        closed the skin: d_f + max(d_f, d_s) > skin (module docstring)."""
         box = jnp.asarray(self.box, r.dtype)
         d = r - nbrs.reference_position
         d = d - box * jnp.round(d / box)
-        moved = jnp.max(jnp.sum(d * d, axis=-1)) > self.threshold_sq
+        d2 = jnp.sum(d * d, axis=-1)
+        d_f = jnp.sqrt(jnp.max(d2[:self.n_fluid]))
+        d_s = jnp.sqrt(jnp.max(d2[self.n_fluid:])) if self.n_fluid < r.shape[0] else jnp.zeros((), r.dtype)
+        moved = d_f + jnp.maximum(d_f, d_s) > self.skin
 
         from jax_md import partition
 
