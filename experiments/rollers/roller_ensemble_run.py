@@ -8,7 +8,8 @@ Run the scene first, e.g. for 100 field periods with a time step that puts 640 s
         --set time.dt=0.0029125182376811 --set output.snapshot_every=160 \
         --set output.checkpoint_every=1600 --out ensemble100.h5
 
-(when a contact time-step limit stops it, continue with ``--resume --force-dt``), then summarise it
+(another drive: ``--set scene.lam=3`` or ``--set scene.omega_tau=1.5``, with dt = period / 640;
+when a contact time-step limit stops it, continue with ``--resume --force-dt``), then summarise it
 (a partial ``ensemble100.h5.partial`` of a run still going works too):
 
     python experiments/rollers/roller_ensemble_run.py ensemble100.h5 [--skip 1] [--out JSON] [--png PNG]

@@ -6,11 +6,12 @@ moved more than skin / 2". The cell-search rebuild uses the pairs the SPH passes
 fluid and fluid with solid (solid rows sum over fluid neighbours only; solid-solid pairs are never
 used), so it rebuilds when d_f + max(d_f, d_s) > skin, with d_f and d_s the largest fluid and solid
 displacements. With walls only (d_s = 0) that is jax-md's rule; a colloid's members, which move
-with its spin faster than the fluid, no longer trigger it alone (220-roller scene: every ~11 steps
-before, see benchmarks/bench_neighbors.py). Inside a jitted scan the list
-is updated with ``nbrs.update(r)``; the overflow flag it raises when the fixed capacity is
-exceeded is checked on the host between chunks (see ``integrate.Simulator``), which then
-reallocates with more room and redoes the chunk.
+with its spin faster than the fluid, no longer trigger it alone (moving 220-roller scene: a
+rebuild every ~13.5 steps instead of every 11, benchmarks/results_fluid_rollers_moving_cpu.json).
+
+Inside a jitted scan the list is updated with ``nbrs.update(r)``; the overflow flag it raises
+when the fixed capacity is exceeded is checked on the host between chunks (see
+``integrate.Simulator``), which then reallocates with more room and redoes the chunk.
 
 jax-md allocates the list (``partition.neighbor_list``, Dense format: an (N, K) index array
 padded with N) and does the brute-force search of small scenes. For scenes with a cell list
