@@ -17,9 +17,10 @@ subprocess.
 Reported per variant: allocate_s (first neighbour list), compile_s (first chunk minus the median
 steady chunk), step_s and particle_steps_per_s (median steady chunk), rebuilds_per_step (fluid cases),
 capacity_per_particle (list width), warm_steps (untimed steps run after the first chunk, so that
-the timed ones see a developed flow: the rollers spun up, the list rebuilt as they move); per case: speedup (baseline step_s / current step_s, median
-of the per-round ratios) and max_position_difference between the two variants after the same
-steps (round-off, grown by the flow); per run: the 1-minute load average at start and end.
+the timed ones see a developed flow: the rollers spun up, the list rebuilt as they move); per
+case: speedup (baseline step_s / current step_s, median of the per-round ratios) and
+max_position_difference between the two variants after the same steps (round-off, grown by the
+flow); per run: the 1-minute load average at start and end.
 
     python benchmarks/bench_fluid.py [--cases tgv2d,box3d] [--baseline REV] [--rounds 4] [--chunk 25]
         [--warm STEPS] [--out results.json]

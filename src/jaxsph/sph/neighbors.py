@@ -112,7 +112,8 @@ class NeighborFn:
             nbrs = self.jaxmd.allocate(r, extra_capacity=extra_capacity)
         if nbrs.cell_list_fn is None or self.settings.rebuild != "jaxsph":
             return nbrs
-        search = _CellSearch(self.box, self.radius, self.skin, np.asarray(r), width=nbrs.idx.shape[1], n_fluid=self.n_fluid,
+        search = _CellSearch(self.box, self.radius, self.skin, np.asarray(r), width=nbrs.idx.shape[1],
+                             n_fluid=self.n_fluid,
                              grow=1.0 + extra_capacity / max(nbrs.idx.shape[1] - extra_capacity, 1),
                              multiplier=self.settings.capacity_multiplier)
         # one search object per (capacity, width): the update function is a static field of the
