@@ -12,10 +12,11 @@ Variants, each in its own fresh process so that its peak RSS is its own:
   * ``grad_rematK``: value and gradient, two-level checkpoints (``remat=K``, K = ``--segment``).
 
 Reported per variant: compile_s (``jit(...).lower().compile()``, done ahead; xla_temp_mb is
-XLA's own count of the compiled program's scratch memory), run_s (median of ``--repeats`` calls), peak_rss_mb (the peak resident memory while the calls run:
-the peak is reset after the scene, its list and the compilation, which peak higher themselves:
-setup_peak_rss_mb; peak_rss_process_mb is ru_maxrss, which the reset lowers too on Linux), setup_rss_mb (resident memory
-before the calls), the loss and gradient values; per run:
+XLA's own count of the compiled program's scratch memory), run_s (median of ``--repeats``
+calls), peak_rss_mb (the peak resident memory while the calls run: the peak is reset after the
+scene, its list and the compilation, which peak higher themselves: setup_peak_rss_mb;
+peak_rss_process_mb is ru_maxrss, which the reset lowers too on Linux), setup_rss_mb (resident
+memory before the calls), the loss and gradient values; per run:
 time_ratio = run_s / forward run_s, and whether the gradients of the variants agree. The variants
 run one after the other, so compare ratios measured in one report.
 

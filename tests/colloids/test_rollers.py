@@ -212,6 +212,17 @@ def test_contact_without_lubrication_has_finite_gradients():
 
 
 # ----------------------------------------------------------------------------- gradients
+def _coarse_walled_roller(dtype: str):
+    """(scene, dt, list) of the coarse 3D roller on its wall: a = 2 dx, 4 x 4 x 2.5 a box, 704
+    particles, Lambda = 2, omega tau = 2, the list with 8 spare slots a row."""
+    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype=dtype)
+    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
+    dt, _ = roller_dt(sc, drv)
+    nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
+                              sc.state.sim.particles.r, extra_capacity=8)
+    return sc, dt, nbrs
+
+
 @pytest.mark.parametrize("remat", [True, 7])
 def test_roller_displacement_gradients_match_finite_differences(x64, remat):
     """d(displacement along the heading after 100 steps)/d(B0, nu), coarse 3D roller
@@ -219,11 +230,7 @@ def test_roller_displacement_gradients_match_finite_differences(x64, remat):
     checkpoint every step and with two-level checkpoints of 7 steps (14 segments and a
     remainder of 2)."""
 
-    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype="float64")
-    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
-    dt, _ = roller_dt(sc, drv)
-    nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
-                              sc.state.sim.particles.r, extra_capacity=8)
+    sc, dt, nbrs = _coarse_walled_roller("float64")
     roll = rigid.make_coupled_rollout(sc.static, sc.bodies, 100, remat=remat)
     u = jnp.asarray([math.cos(math.pi / 6), math.sin(math.pi / 6)])
 
@@ -248,11 +255,7 @@ def test_roller_displacement_gradients_match_finite_differences(x64, remat):
 
 def _displacement_gradient(dtype: str, steps: int = 20):
     """d(mean x displacement after ``steps``)/d(B0, nu) of the coarse walled roller, in ``dtype``."""
-    sc = roller_cases.single_roller(n_radius=2, box_x=4.0, box_y=4.0, box_z=2.5, omega_tau=2.0, dtype=dtype)
-    drv = roller_cases.drive_parameters(density_ratio=8.9, lam=2.0, omega_tau=2.0, b0=1.0)
-    dt, _ = roller_dt(sc, drv)
-    nbrs = neighbors.allocate(neighbors.make_neighbor_fn(sc.static, neighbors.default_settings(sc.static)),
-                              sc.state.sim.particles.r, extra_capacity=8)
+    sc, dt, nbrs = _coarse_walled_roller(dtype)
     roll = rigid.make_coupled_rollout(sc.static, sc.bodies, steps, remat=True)
 
     def disp(b0, nu):
