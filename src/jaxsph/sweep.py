@@ -227,9 +227,7 @@ def build_model(cfg: SweepConfig, dtype=None):
     # every grid point shares one static (one compilation): raise n_sub so that the sub-step
     # resolves the fastest rotation of the grid (reduced.required_n_sub; under-resolved
     # sub-steps made lone rollers roll spuriously at low f / high H0)
-    n_sub = max(R.required_n_sub(p, st, f, units.oe_to_tesla(h)) for f in cfg.f for h in cfg.H0)
-    if n_sub > st.n_sub:
-        st = dataclasses.replace(st, n_sub=n_sub)
+    st = R.resolve_n_sub(p, st, [(f, units.oe_to_tesla(h)) for f in cfg.f for h in cfg.H0])
     return s0, p, st
 
 

@@ -570,6 +570,28 @@ def test_substep_bound_removes_spurious_rolling(x64):
     assert speed(n_req) < 0.05 and speed(2 * n_req) < 0.05
 
 
+def test_resolve_n_sub_keeps_the_derivative_bounded(x64):
+    """12 rollers at 40 Hz, 50 Oe, 10 steps a period need 36 sub-steps (rate x h <= 0.25). With 2
+    (rate x h = 4.5) the explicit sub-step is unstable: d(sum of x)/d alpha_s after one period is
+    4e4 m. Resolved, it is 3e-4 m, within the distance the 12 rollers roll in a period per unit
+    alpha_s (12 x 2 pi a = 4.5e-3 m). resolve_n_sub raises 2 to 36 and keeps a sufficient value."""
+    def build(n_sub):
+        return R.rollers_scene(12, disc_radius=1.2e-3, seed=0, alpha_s=0.42, steps_per_period=10, n_sub=n_sub,
+                               n_periods=1, record_every=10, dtype=jnp.float64)
+
+    s0, p, st = build(2)
+    assert R.resolve_n_sub(p, st).n_sub == R.required_n_sub(p, st, p.f, p.b0) == 36
+    assert R.resolve_n_sub(p, build(40)[2]).n_sub == 40
+    bound = 12 * 2 * math.pi * float(p.radius)
+
+    def slope(static):
+        x = lambda a: jnp.sum(R.simulate(s0, p._replace(alpha_s=a), static)[1].r[-1, :, 0])
+        return abs(float(jax.jacfwd(x)(jnp.float64(0.42))))
+
+    assert slope(st) > 100 * bound
+    assert slope(R.resolve_n_sub(p, st)) < bound
+
+
 def _lone_roller(lam, w_tau, f, n_periods, n_sub):
     """(state0, params, static) of a lone untrapped roller at Lambda = m B0/(I omega^2) and omega
     tau = I omega/alpha_r (Table II moment and drag; I and B0 set from the two numbers), 80 steps

@@ -403,6 +403,38 @@ def test_overflowing_calibration_is_a_one_line_cli_error(tmp_path, capsys):
     assert not (tmp_path / "o" / "result.h5").exists()
 
 
+def test_campaign_raises_an_unresolved_n_sub_and_says_so(tmp_path, capsys):
+    """model.n_sub is a minimum: 2 sub-steps at 40 Hz, 50 Oe and 10 steps a period (36 needed,
+    reduced.required_n_sub) are raised to 36; the fit runs on 36, the output says so and result.h5
+    keeps both numbers."""
+    (tmp_path / "d.csv").write_text("r [mm],V [mm/s]\n0.2,0.1\n0.4,0.2\n0.6,0.3\n")
+    (tmp_path / "c.toml").write_text(textwrap.dedent("""
+        [model]
+        n = 4
+        steps_per_period = 10
+        n_sub = 2
+        disc_radius = 6e-4
+        [windows]
+        starts = "seeds"
+        spinup_periods = 0
+        n_windows = 1
+        relax_periods = 0
+        observe_periods = 1
+        [data]
+        path = "d.csv"
+        [fit]
+        steps = 1
+        [params.alpha_s]
+        init = 0.3
+        """))
+    rc = _cli(["calibrate", str(tmp_path / "c.toml"), "--no-progress", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "model.n_sub = 2 was raised to 36" in out, out
+    with h5py.File(tmp_path / "o" / "result.h5", "r") as h:
+        assert (h.attrs["extra_n_sub"], h.attrs["extra_n_sub_given"]) == (36, 2)
+
+
 @pytest.mark.slow
 def test_main_job_gradient_matches_central_differences(x64):
     """The acceptance check on the windows the bundled campaign itself uses

@@ -31,7 +31,9 @@ _spec = importlib.util.spec_from_file_location("piv_examples", ROOT / "examples"
 EX = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(EX)
 
-MODEL = dict(n=12, disc_radius=1.2e-3, seed=0, steps_per_period=10, n_sub=2)
+# n_sub = 36 resolves the rotation at 40 Hz, 50 Oe and 10 steps a period (reduced.required_n_sub); the
+# campaign would raise a smaller value to it, and the data are made with the same model
+MODEL = dict(n=12, disc_radius=1.2e-3, seed=0, steps_per_period=10, n_sub=36)
 CENTRE_PX = (104.0, 88.0)  # the colloids' centre of mass in the image (y up) [px]
 
 

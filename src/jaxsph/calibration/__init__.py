@@ -68,7 +68,8 @@ def run_campaign(camp: Campaign, *, progress=True, data=None, dtype=None) -> tup
                     chi2_red=chi2, n_data=prob.n_valid, sigma_given=prob.sigma_given,
                     method=f["method"], converged=converged, wall_s=wall,
                     units=[s.unit for s in camp.specs],
-                    extra={"stop_reason": trace.reason})
+                    extra={"stop_reason": trace.reason, "n_sub": prob.forward.static.n_sub,
+                           "n_sub_given": prob.forward.n_sub_given})
     if camp.data["kind"] == "track":
         res.extra.update(prob.forward.summary(values, dict(zip(names, stderr)), pred_fit, prob))
     if prob.forward.with_phi_r:
@@ -150,6 +151,9 @@ def main(args) -> int:
     res, curves = run_campaign(camp, progress=not quiet)
     h5p, pngp = save_result(camp.out_dir, res, curves, campaign=camp.name, config_text=camp.text)
     print(res.summary())
+    if res.extra["n_sub"] > res.extra["n_sub_given"]:
+        print(f"  model.n_sub = {res.extra['n_sub_given']} was raised to {res.extra['n_sub']}: the rotational "
+              f"sub-step must resolve the moments' fastest rotation (jaxsph.reduced.required_n_sub)")
     if "phi_R_data" in res.extra:
         e = res.extra
         print(f"  phi_R: data {e['phi_R_data']:+.4f} +- {e['phi_R_sigma']:.3g}, model start "

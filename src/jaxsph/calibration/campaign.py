@@ -80,9 +80,8 @@ MODEL = S.Table("model", (
     S.Key("seed", "int", _d("seed"), "seed of the initial state (window k of starts = \"seeds\": seed + k)",
           low=0),
     S.Key("steps_per_period", "int", _d("steps_per_period"), "time steps per field period", low=1),
-    S.Key("n_sub", "int", _d("n_sub"), "rotational sub-steps per step" + (
-        "" if _d("n_sub") is not None else " (unset: the scene's choice, enough to resolve the rotation)"),
-        low=1),
+    S.Key("n_sub", "int", _d("n_sub"), "rotational sub-steps per step, a minimum: raised where needed to "
+          "resolve the moments' fastest rotation (unset: that number, at least 10)", low=1),
 ), doc="The reduced rollers scene (data.kind = `profile` or `field`); the names and units of the "
        "sweep configs, read into the keyword arguments of `jaxsph.reduced.rollers_scene`.")
 RENAMED = {"model": {"radius_um": "radius", "h0_oe": "H0", "moment_emu": "moment"}}
@@ -109,7 +108,7 @@ TRACK_MODEL = S.Table("model", (
           "8 pi mu a^3)", low=0.0),
     S.Key("steps_per_period", "int", _d("steps_per_period", _TRACK), "reduced-model steps per period",
           low=1),
-    S.Key("n_sub", "int", _d("n_sub", _TRACK), "rotational sub-steps per step", low=1),
+    S.Key("n_sub", "int", _d("n_sub", _TRACK), "rotational sub-steps per step, a minimum (as above)", low=1),
 ), doc="With data.kind = `track` instead: the keyword arguments of "
        "`jaxsph.calibration.lone_roller_scene` (the full model's single-roller scene, scene units).",
    scope=" for data.kind = 'track'")

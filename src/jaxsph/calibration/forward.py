@@ -91,6 +91,9 @@ class Forward:
         if spp % fpp:
             raise ConfigError(f"observable.frames_per_period: {fpp} must divide model.steps_per_period = {spp}")
         sp = self.params(spin_params or {s.name: s.init for s in camp.specs})
+        # model.n_sub is a minimum, as in the sweep (reduced.resolve_n_sub: below it the sub-step is unstable)
+        self.n_sub_given = static.n_sub
+        static = reduced.resolve_n_sub(sp, static)
         if w["starts"] == "spinup":
             self.starts = _window_starts(state0, sp, static, w["spinup_periods"], w["n_windows"],
                                          w["gap_periods"])

@@ -210,7 +210,8 @@ class TrackForward:
         if float(np.min(track.t1 - track.t0)) < 2 * dt:
             raise ConfigError(f"model.steps_per_period = {S}: too coarse for the data's shortest sample interval "
                               f"({float(np.min(track.t1 - track.t0)):.4g}, under 2 model steps of {dt:.4g})")
-        self.static = dataclasses.replace(static, n_steps=n_steps, record_every=1)
+        self.n_sub_given = static.n_sub  # a minimum, as in Forward
+        self.static = reduced.resolve_n_sub(params, dataclasses.replace(static, n_steps=n_steps, record_every=1))
 
         def interp(t):
             s = np.asarray(t, float) / dt

@@ -28,7 +28,7 @@ from jaxsph.reduced.solve import IMPLICIT_FACTOR, implicit_solve, spd_solver
 from jaxsph.reduced.spinners import LUBRICATION_CUTOFF, LUBRICATION_GAP_FLOOR, spinner_lubrication, spinner_step
 from jaxsph.reduced.terms import (HEADING_RANGE, HeadingAlignment, HeadingNoise, heading_alignment, heading_noise,
                                   roller_heading_rate, turn_about_z)
-from jaxsph.reduced.timestep import ROTATION_STEP_TARGET, required_n_sub, rotation_rate
+from jaxsph.reduced.timestep import ROTATION_STEP_TARGET, required_n_sub, resolve_n_sub, rotation_rate
 
 __all__ = [
     "KINDS", "RollerState", "SpinnerState", "ReducedParams", "ReducedStatic", "Trajectory",
@@ -36,7 +36,7 @@ __all__ = [
     "spinner_forces", "IMPLICIT_FACTOR", "implicit_solve", "spd_solver", "roller_step", "spinner_step",
     "spinner_lubrication", "LUBRICATION_GAP_FLOOR", "LUBRICATION_CUTOFF", "HEADING_RANGE", "HeadingAlignment", "HeadingNoise",
     "heading_alignment", "heading_noise", "roller_heading_rate",
-    "turn_about_z", "ROTATION_STEP_TARGET", "rotation_rate", "required_n_sub", "step", "simulate", "simulate_jit",
+    "turn_about_z", "ROTATION_STEP_TARGET", "rotation_rate", "required_n_sub", "resolve_n_sub", "step", "simulate", "simulate_jit",
     "window_average", "simulate_window_average", "WATER_VISCOSITY", "RHO_NICKEL", "RHO_WATER",
     "random_disc_positions", "rollers_scene", "spinners_scene",
 ]

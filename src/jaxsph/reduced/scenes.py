@@ -28,10 +28,10 @@ def choose_n_sub(n_sub, params, static):
     ``n_sub=None`` (the builders' default) gives max(DEFAULT_N_SUB, required_n_sub at the
     scene's field f, b0): a run resolves the fastest rotation as built, and a setting where
     10 sub-steps already sufficed keeps 10 (and its results). An explicit integer is used
-    unchanged, also below required_n_sub: existing settings reproduce exactly, callers that
-    treat n_sub as a minimum (the sweep, the reproduce runs) raise it over their whole grid
-    themselves, and the bound assumes a neighbour in contact, so it is conservative for a lone
-    or field-free colloid. Callers that change f or b0 after building take the maximum of
+    unchanged, also below required_n_sub: existing settings reproduce exactly, the commands
+    (sweep, calibrate, reproduce) treat n_sub as a minimum and raise it over their whole grid
+    themselves (``resolve_n_sub``), and the bound assumes a neighbour in contact, so it is
+    conservative for a lone or field-free colloid. Callers that change f or b0 after building take the maximum of
     required_n_sub over the values they run.
     """
     if n_sub is None:

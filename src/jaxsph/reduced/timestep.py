@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax.numpy as jnp
@@ -41,3 +42,20 @@ def required_n_sub(params, static, f, b0, target=ROTATION_STEP_TARGET):
                          float(params.radius), static.overdamped)
     dt = static.dt if static.dt is not None else 1.0 / (float(f) * static.steps_per_period)
     return max(1, int(math.ceil(rate * dt / target)))
+
+
+def resolve_n_sub(params, static, fields=None):
+    """``static`` with n_sub raised to ``required_n_sub`` where the configured value is below it,
+    at every (f [Hz], b0 [T]) of ``fields`` (default: the params' own f and b0).
+
+    The commands (``jaxsph sweep``, ``calibrate``, ``reproduce``) treat a configured n_sub as a
+    minimum. Below the bound the explicit sub-step is not only inaccurate but unstable: with 2
+    sub-steps where 36 are needed (rate x h = 4.5; 12 rollers at 40 Hz, 50 Oe, 10 steps a period)
+    the derivative of the positions with respect to alpha_s grew ~10x a step, to 4e4 m in one field
+    period, and the rollers' mean speed after that period was 0.063 m/s (4 omega a) against
+    0.0034 m/s with a resolved sub-step. The scene builders keep
+    an explicit n_sub as given, for callers that study the sub-step itself.
+    """
+    fields = [(params.f, params.b0)] if fields is None else fields
+    need = max(required_n_sub(params, static, f, b0) for f, b0 in fields)
+    return dataclasses.replace(static, n_sub=need) if need > static.n_sub else static

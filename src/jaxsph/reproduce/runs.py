@@ -231,8 +231,7 @@ class Runs:
                 return s0, p._replace(alpha_r=p.alpha_r * drag), st
         s0, p, st = build(f, h0)
         # one n_sub for every phase of this kind (one compilation; resolves the fastest one)
-        n_sub = max(reduced.required_n_sub(p, st, ff, units.oe_to_tesla(hh)) for ff, hh in table.values())
-        st = dataclasses.replace(st, n_sub=max(st.n_sub, n_sub))
+        st = reduced.resolve_n_sub(p, st, [(ff, units.oe_to_tesla(hh)) for ff, hh in table.values()])
         label = f"reduced {kind} '{phase}' ({f:g} Hz, {h0:g} Oe)"
         self.say(f"{label}: {st.n} colloids, {st.n_steps // st.steps_per_period} periods in one compiled scan ...")
         t0 = time.perf_counter()
