@@ -52,6 +52,17 @@ def test_cell_search_finds_the_same_neighbours_as_jax_md(dim, box, n):
     assert np.array_equal(np.asarray(a.reference_position), np.asarray(r1))
     sa, sb = _sets(a.idx), _sets(b.idx)
     assert sa == sb
+    # either stencil (3 cells of the radius across, or 5 of half of it) finds the same sets; the
+    # list's own is the one with fewer candidates a particle
+    cands = {}
+    for reach in (1, 2):
+        s = neighbors._CellSearch(box, cutoff * 1.25, 0.25 * cutoff, r0, width=ours.idx.shape[1], n_fluid=n,
+                                  grow=1.0, multiplier=1.25, reach=reach)
+        c = jax.jit(neighbors.update)(ours.set(update_fn=s.update), r1)
+        assert not bool(c.did_buffer_overflow) and _sets(c.idx) == sb, reach
+        cands[reach] = len(s.offsets) * s.capacity
+    own = ours.update_fn.__self__
+    assert len(own.offsets) * own.capacity == min(cands.values())
     assert sum(map(len, sa)) > 20 * n  # the lists are not trivially empty
     # brute force on a sample: every pair within the list radius, periodic
     radius = cutoff * 1.25

@@ -18,11 +18,17 @@ padded with N) and does the brute-force search of small scenes. For scenes with 
 the in-run rebuild is ours (``_CellSearch``), because jax-md's took half of the coupled step in
 the 40,768-particle roller scene (4.0 s a rebuild on 2 CPU cores, every ~11 steps). It differs
 from jax-md's in three ways, each measured on that scene (benchmarks/bench_neighbors.py):
-- cells of at least half the list radius and a 5 x 5 x 5 stencil, instead of cells of the
-  radius and a 3 x 3 x 3 one: 125 x 11 = 1,375 instead of 27 x 80 = 2,160 candidates a
-  particle, since a small cell's capacity pads less;
+- the cell size is chosen at allocation: cells of at least the list radius and a 3 x 3 x 3
+  stencil (jax-md's), or of half the radius and a 5 x 5 x 5 one, whichever gives fewer
+  candidates a particle (stencil cells x the capacity of a cell). Small cells pad less where
+  the particles are unevenly spread: the roller scene takes 125 x 11 = 1,375 candidates instead
+  of 27 x 81 = 2,187; the uniform fluid box 27 x 40 = 1,080 instead of 125 x 11 = 1,375;
 - candidate coordinates gathered as whole cell rows of a structure-of-arrays table, not one by
   one, and distances computed once (jax-md computes them twice);
+- a candidate's slot in its row counted in two levels, within its cell (unrolled adds over the
+  cell's capacity) and over the stencil's cells (a cumulative sum), instead of one cumulative sum
+  over all candidates: a box3d rebuild 0.42 -> 0.22 s with the choice above, a roller-scene
+  rebuild 0.58 -> 0.42 s (2 cores, benchmarks/bench_neighbors.py);
 - particles visited in cell order, in blocks (``lax.map``), so the working set stays small.
 The neighbour sets are the same as jax-md's (tests/sph/test_neighbors.py); only their order
 within a row differs, which changes sums by round-off. ``NeighborSettings(rebuild="jax-md")``
@@ -116,9 +122,9 @@ class NeighborFn:
                              n_fluid=self.n_fluid,
                              grow=1.0 + extra_capacity / max(nbrs.idx.shape[1] - extra_capacity, 1),
                              multiplier=self.settings.capacity_multiplier)
-        # one search object per (capacity, width): the update function is a static field of the
-        # list, so reusing it keeps jit from retracing when a list of the same shape is reallocated
-        search = self._searches.setdefault((search.capacity, search.width), search)
+        # one search object per (stencil, capacity, width): the update function is a static field of
+        # the list, so reusing it keeps jit from retracing when a list of the same shape is reallocated
+        search = self._searches.setdefault((search.reach, search.capacity, search.width), search)
         return nbrs.set(update_fn=search.update)
 
 
@@ -165,33 +171,42 @@ def update(nbrs, r):
         return nbrs.update(jax.lax.stop_gradient(r))
 
 
+def _cell_ids_np(r, box, n):
+    """Flat cell index of each position on a periodic grid of n cells per axis (host side)."""
+    q = np.minimum((np.mod(r, box) / (np.asarray(box) / n)).astype(int), n - 1)
+    return q @ np.array([int(np.prod(n[a + 1:])) for a in range(len(n))])
+
+
 class _CellSearch:
     """The Dense-list rebuild on a periodic cell grid (see the module docstring).
 
-    Cells have sides box / n with n = floor(2 box / radius) per axis, at least half the radius,
-    and a particle's candidates are the 5^dim cells around its own. jax-md only uses a cell list
-    when the box is at least 3 radii across, so every axis has n >= 6 and the stencil never
+    Cells have sides box / n with n = floor(reach box / radius) per axis, at least radius / reach,
+    and a particle's candidates are the (2 reach + 1)^dim cells around its own; ``reach`` (1 or 2)
+    is the one with fewer candidates at allocation unless given. jax-md only uses a cell list when
+    the box is at least 3 radii across, so every axis has n >= 2 reach + 1 and the stencil never
     counts a cell twice. ``capacity`` particles fit in a cell: the fullest cell at allocation
     times the multiplier (and ``grow`` after an overflow); a fuller cell, or a particle with
     more than ``width`` neighbours, sets jax-md's overflow bits so the simulator reallocates
     and redoes the chunk."""
 
-    def __init__(self, box, radius, skin, r0, *, width, n_fluid, grow, multiplier):
-        self.n = np.floor(2.0 * box / radius).astype(int)
-        if np.any(self.n < 5):
+    def __init__(self, box, radius, skin, r0, *, width, n_fluid, grow, multiplier, reach=None):
+        dim = len(box)
+        options = []
+        for m in (1, 2) if reach is None else (reach,):
+            n = np.floor(m * np.asarray(box) / radius).astype(int)
+            if np.all(n >= 2 * m + 1):
+                fullest = int(np.bincount(_cell_ids_np(r0, box, n), minlength=int(np.prod(n))).max())
+                capacity = int(math.ceil(fullest * multiplier * grow)) + 1
+                options.append(((2 * m + 1) ** dim * capacity, m, n, capacity))
+        if not options:
             raise ValueError(f"box {tuple(box)} too small for a cell search of radius {radius:.4g} "
-                             f"(needs at least 2.5 radii per side)")
-        dim = len(self.n)
-        self.offsets = np.array(list(itertools.product(range(-2, 3), repeat=dim)), np.int32)
+                             f"(needs at least 3 radii per side)")
+        _, self.reach, self.n, self.capacity = min(options, key=lambda o: o[:2])
+        m = self.reach
+        self.offsets = np.array(list(itertools.product(range(-m, m + 1), repeat=dim)), np.int32)
         self.strides = np.array([int(np.prod(self.n[a + 1:])) for a in range(dim)], np.int32)
         self.box, self.radius, self.width = box, float(radius), int(width)
         self.skin, self.n_fluid = float(skin), int(n_fluid)
-        fullest = int(np.bincount(self._cell_ids_np(r0), minlength=int(np.prod(self.n))).max())
-        self.capacity = int(math.ceil(fullest * multiplier * grow)) + 1
-
-    def _cell_ids_np(self, r):
-        q = np.minimum((np.mod(r, self.box) / (self.box / self.n)).astype(int), self.n - 1)
-        return q @ self.strides
 
     def update(self, r, nbrs, **kwargs):
         """jax-md's update contract; rebuild when a fluid-fluid or fluid-solid pair may have
@@ -249,10 +264,17 @@ class _CellSearch:
                 da = da - box[a] * jnp.round(da / box[a])
                 d2 = d2 + da * da
             hit = (d2 < r2) & (cand < N) & (cand != i[:, None])
-            slot = jnp.cumsum(hit, axis=1, dtype=jnp.int32)
+            # a hit's slot = hits before it in its own cell + hits in the stencil's earlier cells
+            by_cell = hit.reshape(B, -1, cap).astype(jnp.int32)
+            within = [by_cell[:, :, 0]]
+            for c in range(1, cap):
+                within.append(within[-1] + by_cell[:, :, c])
+            in_cell = within[-1]
+            before = jnp.cumsum(in_cell, axis=1) - in_cell
+            slot = (jnp.stack(within, axis=2) + before[:, :, None]).reshape(B, -1)
             target = jnp.where(hit, slot - 1, K)
             rows = jnp.full((B, K), N, jnp.int32).at[jnp.arange(B)[:, None], target].set(cand, mode="drop")
-            return rows, slot[:, -1]
+            return rows, before[:, -1] + in_cell[:, -1]
 
         rows, counts = jax.lax.map(block, visit)
         idx = jnp.full((N + 1, K), N, jnp.int32).at[visit.reshape(-1)].set(rows.reshape(-1, K))[:N]
