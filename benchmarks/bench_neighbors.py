@@ -6,7 +6,9 @@ Scenes: the paper's 3D roller scene (examples/roller_ensemble.toml with kernel =
 positions get a random kick of 0.01 (so the rebuild is real) and the reference position is set
 far away so that every call rebuilds. Reported: compile_s (first call minus a steady one),
 rebuild_s (best of --repeats steady calls), the speed-up ratio measured in the same process,
-candidates per particle, and whether the two give the same neighbour sets.
+candidates per particle, whether the two give the same neighbour sets, and if not the pairs listed
+by one of them only with their largest relative distance from the list radius (round-off shows as
+~1e-7).
 
     python benchmarks/bench_neighbors.py [--scenes rollers,box3d] [--repeats 5] [--out results.json]
 """
@@ -77,6 +79,17 @@ def bench(name, repeats):
                         "width": int(idx.shape[1]), "overflow": bool(out.did_buffer_overflow)}
     row["speedup"] = round(row["jax-md"]["rebuild_s"] / row["jaxsph"]["rebuild_s"], 2)
     row["same_neighbour_sets"] = sets["jax-md"] == sets["jaxsph"]
+    # pairs listed by one rebuild only, and how far from the list radius they are (|r / radius - 1|):
+    # float32 round-off of two differently computed distances puts a pair at ~1e-7 on either side
+    r, box, radius = np.asarray(r1, np.float64), np.asarray(static.box, float), row["list_radius"]
+    margins = []
+    for i, (a, b) in enumerate(zip(sets["jax-md"], sets["jaxsph"])):
+        for j in a ^ b:
+            d = r[j] - r[i]
+            d -= box * np.round(d / box)
+            margins.append(abs(float(np.sqrt(d @ d)) / radius - 1.0))
+    row["pairs_listed_by_one_only"] = len(margins)
+    row["their_largest_distance_from_the_radius"] = max(margins, default=0.0)
     return row
 
 
