@@ -374,16 +374,14 @@ def test_fit_raises_on_non_finite_gradient():
         C.fit(lambda p: jnp.sqrt(jnp.abs(p["a"] - 3.0)), specs, progress=False)
 
 
-def test_overflowing_calibration_is_a_one_line_cli_error(tmp_path, capsys):
-    """alpha_t = 1e-40 N s/m underflows float32 to 0, the implicit step divides by it and the
-    loss is NaN: the CLI prints one line naming the cause and exits 3, no traceback, no result."""
+def _tiny_profile_campaign(tmp_path, model: str, rest: str):
+    """``jaxsph calibrate``'s exit status on 4 rollers, one one-period window and a 3-point profile."""
     (tmp_path / "d.csv").write_text("r [mm],V [mm/s]\n0.2,0.1\n0.4,0.2\n0.6,0.3\n")
-    (tmp_path / "nan.toml").write_text(textwrap.dedent("""
+    text = textwrap.dedent("""
         [model]
         n = 4
-        steps_per_period = 20
-        n_sub = 5
         disc_radius = 6e-4
+        {model}
         [windows]
         starts = "seeds"
         spinup_periods = 0
@@ -392,10 +390,18 @@ def test_overflowing_calibration_is_a_one_line_cli_error(tmp_path, capsys):
         observe_periods = 1
         [data]
         path = "d.csv"
+        """).format(model=model) + textwrap.dedent(rest)
+    (tmp_path / "c.toml").write_text(text)
+    return _cli(["calibrate", str(tmp_path / "c.toml"), "--no-progress", "--out", str(tmp_path / "o")])
+
+
+def test_overflowing_calibration_is_a_one_line_cli_error(tmp_path, capsys):
+    """alpha_t = 1e-40 N s/m underflows float32 to 0, the implicit step divides by it and the
+    loss is NaN: the CLI prints one line naming the cause and exits 3, no traceback, no result."""
+    rc = _tiny_profile_campaign(tmp_path, "steps_per_period = 20\nn_sub = 5", """
         [params.alpha_t]
         init = 1e-40
-        """))
-    rc = _cli(["calibrate", str(tmp_path / "nan.toml"), "--no-progress", "--out", str(tmp_path / "o")])
+        """)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 3
     assert len(err) == 1, err
@@ -407,27 +413,12 @@ def test_campaign_raises_an_unresolved_n_sub_and_says_so(tmp_path, capsys):
     """model.n_sub is a minimum: 2 sub-steps at 40 Hz, 50 Oe and 10 steps a period (36 needed,
     reduced.required_n_sub) are raised to 36; the fit runs on 36, the output says so and result.h5
     keeps both numbers."""
-    (tmp_path / "d.csv").write_text("r [mm],V [mm/s]\n0.2,0.1\n0.4,0.2\n0.6,0.3\n")
-    (tmp_path / "c.toml").write_text(textwrap.dedent("""
-        [model]
-        n = 4
-        steps_per_period = 10
-        n_sub = 2
-        disc_radius = 6e-4
-        [windows]
-        starts = "seeds"
-        spinup_periods = 0
-        n_windows = 1
-        relax_periods = 0
-        observe_periods = 1
-        [data]
-        path = "d.csv"
+    rc = _tiny_profile_campaign(tmp_path, "steps_per_period = 10\nn_sub = 2", """
         [fit]
         steps = 1
         [params.alpha_s]
         init = 0.3
-        """))
-    rc = _cli(["calibrate", str(tmp_path / "c.toml"), "--no-progress", "--out", str(tmp_path / "o")])
+        """)
     out = capsys.readouterr().out
     assert rc == 0
     assert "model.n_sub = 2 was raised to 36" in out, out
