@@ -25,6 +25,7 @@ M_PER_PX = 12.5e-6  # m/px
 DT = 0.05  # s between frames
 NX, NY, STEP = 16, 12, 16  # vectors and spacing [px]
 H_PX = NY * STEP  # image height [px]
+W_PX = NX * STEP  # image width [px]
 CENTRE_PX = (136.0, 80.0)  # vortex centre (x, y up) [px]
 CORE = 0.5e-3  # m
 GAMMA = 5e-6  # circulation [m^2/s]
@@ -197,10 +198,13 @@ def write_v73(path, variables):
         fh.write(b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Thu Dec 24 10:00:00 2026 HDF5 schema 1.00 .")
 
 
-def write_pivlab_session(path, f, *, calibrated=True):
+def write_pivlab_session(path, f, *, calibrated=True, x_left=False, y_up=False, offset=(0.0, 0.0)):
     """PIVlab session file (MATLAB v7.3): resultslist (11 x T cells; rows 1-5 x, y, u, v,
     typevector in image pixels and px/frame, 7-9 filtered u, v, typevector, 10-11 smoothed,
-    empty here) and the calibration calxy [m/px], calu, calv [(m/s)/(px/frame)]."""
+    empty here), the calibration calxy [m/px], calu, calv [(m/s)/(px/frame)], negative along
+    an axis that points left (x) or up (y) as PIVlab stores them, the axis directions
+    (x_axis_direction 1 right, 2 left; y_axis_direction 1 down, 2 up), the origin
+    offset_x_true, offset_y_true [m] and size_of_the_image [height, width] in px."""
     g = image_frame(f)
     T = g["U"].shape[0]
     rl = np.empty((11, T), dtype=object)
@@ -211,8 +215,12 @@ def write_pivlab_session(path, f, *, calibrated=True):
         for i, a in enumerate([g["X"], g["Y"], u, v, tv, empty, u, v, tv, empty, empty]):
             rl[i, k] = a
     cal, calu = (M_PER_PX, M_PER_PX / DT) if calibrated else (1.0, 1.0)
-    write_v73(path, {"resultslist": rl, "calxy": np.array([[cal]]), "calu": np.array([[calu]]),
-                     "calv": np.array([[calu]]), "PIVver": "2.59"})
+    one = lambda x: np.array([[float(x)]])
+    write_v73(path, {"resultslist": rl, "calxy": one(cal), "calu": one(-calu if x_left else calu),
+                     "calv": one(-calu if y_up else calu), "x_axis_direction": one(2 if x_left else 1),
+                     "y_axis_direction": one(2 if y_up else 1), "offset_x_true": one(offset[0]),
+                     "offset_y_true": one(offset[1]), "size_of_the_image": np.array([[H_PX, W_PX]], float),
+                     "PIVver": "2.59"})
 
 
 def write_matpiv(path, f, *, v73=False):

@@ -108,6 +108,41 @@ def test_format_grid_units_validity_and_rotation_sense(tmp_path, name, conventio
     assert mean_vtheta(wrong) < -0.5e-3
 
 
+@pytest.mark.parametrize("x_left,y_up", [(False, False), (False, True), (True, False), (True, True)])
+def test_pivlab_session_is_read_in_its_calibrated_frame(tmp_path, x_left, y_up):
+    """A session whose calibration turns the axes (x to the left, y up) and moves the origin
+    (offset_x_true, offset_y_true) is read in the frame PIVlab's exports hold: the vortex
+    centre, given back in the file's coordinates, is PIVlab's transform of its image-pixel
+    position (x -> (W - x) calxy - offset_x when x points left, likewise y), and the vortex
+    still turns counter-clockwise with y_axis = "auto"."""
+    f = EX.vortex()
+    off = (1.0e-3, -0.4e-3)
+    EX.write_pivlab_session(tmp_path / "plain.mat", f)
+    EX.write_pivlab_session(tmp_path / "s.mat", f, x_left=x_left, y_up=y_up, offset=off)
+    plain, field = piv.read_field(tmp_path / "plain.mat"), piv.read_field(tmp_path / "s.mat")
+    assert field.meta["pivlab_axes"] == f"x {'left' if x_left else 'right'}, y {'up' if y_up else 'down'}"
+    assert field.meta["y_axis"] == ("down" if x_left == y_up else "up")
+    assert mean_vtheta(field) > 0.5e-3
+    in_file = lambda fd, c: (c[0], -c[1] if fd.meta["y_axis"] == "down" else c[1])
+    xp, yp = (v / M for v in in_file(plain, observe.find_vortex_centre(plain)[:2]))  # image pixels, y down
+    xc, yc = in_file(field, observe.find_vortex_centre(field)[:2])
+    expect_x = ((EX.W_PX - xp) if x_left else xp) * M - off[0]
+    expect_y = ((EX.H_PX - yp) if y_up else yp) * M - off[1]
+    assert xc == pytest.approx(expect_x, abs=1e-9) and yc == pytest.approx(expect_y, abs=1e-9)
+    # the same speeds at the same image points
+    np.testing.assert_allclose(np.sort(np.hypot(field.u, field.v)[field.mask]),
+                               np.sort(np.hypot(plain.u, plain.v)[plain.mask]), rtol=1e-12)
+
+
+def test_pivlab_session_with_a_turned_axis_and_no_image_size_is_refused(tmp_path):
+    import h5py
+    EX.write_pivlab_session(tmp_path / "s.mat", EX.vortex(), y_up=True)
+    with h5py.File(tmp_path / "s.mat", "r+") as h:
+        del h["size_of_the_image"]
+    with pytest.raises(InputError, match="size_of_the_image"):
+        piv.read_field(tmp_path / "s.mat")
+
+
 def test_interpolated_vectors_kept_when_accepted(tmp_path):
     f = EX.vortex()
     EX.write_openpiv(tmp_path / "a.txt", f, 0)

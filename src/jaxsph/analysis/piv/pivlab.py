@@ -13,7 +13,11 @@
 * Session (File > Save session, MATLAB v7.3 = HDF5): ``resultslist`` (rows 1-5 x, y, u, v,
   typevector in image pixels; 7-9 the filtered u, v, typevector; 10-11 the smoothed u, v;
   one column per frame) with the calibration ``calxy`` [m/px] and ``calu`` / ``calv``
-  [(m/s)/(px/frame)]; read in the image frame (y down), scaled by calxy and |calu|, |calv|.
+  [(m/s)/(px/frame)], and where the session has them the axis directions ``x_axis_direction`` (1
+  right, 2 left), ``y_axis_direction`` (1 down, 2 up), the origin ``offset_x_true``,
+  ``offset_y_true`` [m] and ``size_of_the_image`` [px]; read in the frame PIVlab's exports of
+  the session hold: x = (x_px, or width - x_px) calxy - offset_x_true, likewise y, u and v
+  signed by the directions. Its y convention is the session's own.
 
 Vector type: 0 masked (invalid), 1 valid, 2 filtered = interpolated (excluded unless
 ``accept_interpolated``). PIVlab's coordinates are the image's, y pointing down, unless the
@@ -198,14 +202,41 @@ def pivlab_session_field(where, vars_, *, stage="auto", frames=None, cal: Calibr
     if calxy <= 0 or calu == 0 or calv == 0:
         raise InputError(f"{where}: calibration calxy={calxy}, calu={calu}, calv={calv}; expected calxy > 0 "
                          f"and nonzero calu, calv")
-    us, vs = row(ur), row(vr)
-    if calxy == 1.0 and abs(calu) == 1.0:  # not calibrated in PIVlab: pixel units, scaled here
+    calibrated = not (calxy == 1.0 and abs(calu) == 1.0)  # else pixel units, scaled here
+    if calibrated:  # u and v scaled separately; one velocity unit (m/s) for both
+        lu, vu, lf, vf = "m", "m/s", 1.0, 1.0
+    else:
         lu, vu = "px", "px/frame"
         lf, vf = length_factor(lu, cal, where), velocity_factor(vu, cal, where)
-    else:  # u and v scaled separately; one velocity unit (m/s) for both
-        lu, vu, lf, vf = "m", "m/s", calxy, 1.0
-        us = [None if a is None else a * abs(calu) for a in us]
-        vs = [None if a is None else a * abs(calv) for a in vs]
+    # PIVlab's calibrated frame, the one its exports hold: x = (x_px, or width - x_px when its x axis
+    # points left) calxy - offset_x_true, y likewise (height - y_px when y points up), u and v signed
+    # by the axis directions. Sessions saved before these settings existed hold none of them.
+    xdir, ydir = scalar("x_axis_direction", 1.0), scalar("y_axis_direction", 1.0)
+    if xdir not in (1.0, 2.0) or ydir not in (1.0, 2.0):
+        raise InputError(f"{where}: x_axis_direction = {xdir:g}, y_axis_direction = {ydir:g}; expected 1 or 2 "
+                         f"(x right / left, y down / up)")
+    size = np.asarray(vars_.get("size_of_the_image", np.zeros(0)), float).reshape(-1)
+    if (xdir == 2.0 or ydir == 2.0) and size.size < 2:
+        raise InputError(f"{where}: an axis of the calibration points left or up, but size_of_the_image "
+                         f"(the image's height and width in px) is missing")
+    height, width = (size[0], size[1]) if size.size >= 2 else (0.0, 0.0)
+    sx, sy = (-1.0 if xdir == 2.0 else 1.0), (-1.0 if ydir == 2.0 else 1.0)
+    scale = calxy if calibrated else 1.0
+
+    def axis(frames_, sign, extent, offset):
+        return [None if a is None else (a if sign > 0 else extent - a) * scale - offset for a in frames_]
+
+    def scaled(frames_, factor):
+        return [None if a is None else a * factor for a in frames_]
+
+    xs = axis(row(1), sx, width, scalar("offset_x_true", 0.0))
+    ys = axis(row(2), sy, height, scalar("offset_y_true", 0.0))
+    us, vs, tvs = scaled(row(ur), abs(calu) * sx), scaled(row(vr), abs(calv) * sy), row(tr)
+    if sx < 0:  # columns turned so that x ascends
+        xs, ys, us, vs, tvs = ([None if a is None else a[:, ::-1] for a in fr] for fr in (xs, ys, us, vs, tvs))
     meta = dict(meta or {}, tool="PIVlab", pivlab_stage=stage, length_unit=lu, velocity_unit=vu,
-                pivlab_calxy=calxy, pivlab_calu=calu)
-    return _stack(where, row(1), row(2), us, vs, row(tr), lf, vf, frames, meta, accept_interpolated)
+                pivlab_calxy=calxy, pivlab_calu=calu, pivlab_axes=f"x {'left' if sx < 0 else 'right'}, "
+                                                                 f"y {'up' if sy < 0 else 'down'}",
+                # the session's own frame: turned like an image (y down) unless exactly one axis is reversed
+                file_y_axis="down" if sx == sy else "up")
+    return _stack(where, xs, ys, us, vs, tvs, lf, vf, frames, meta, accept_interpolated)

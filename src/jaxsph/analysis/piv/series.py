@@ -167,7 +167,9 @@ def read_field(paths, *, format="auto", y_axis="auto", length_unit=None, velocit
         dt = dt_frame if dt_frame is not None else 1.0 / fps
         field = field._replace(times=np.arange(field.n_frames) * float(dt))
     tool = fields[0].meta.get("tool")
-    down = y_axis == "down" or (y_axis == "auto" and tool in _Y_DOWN_TOOLS)
+    # a file that records its own frame (a PIVlab session) says which way its y axis turns the field
+    own = fields[0].meta.get("file_y_axis", "down" if tool in _Y_DOWN_TOOLS else "up")
+    down = y_axis == "down" or (y_axis == "auto" and own == "down")
     if down:
         field = flip_y(field)
     meta = {**field.meta, "y_axis": "down" if down else "up", "files": [str(p) for p in files],
