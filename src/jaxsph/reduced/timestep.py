@@ -53,8 +53,8 @@ def resolve_n_sub(params, static, fields=None):
     sub-steps where 36 are needed (rate x h = 4.5; 12 rollers at 40 Hz, 50 Oe, 10 steps a period)
     the derivative of the positions with respect to alpha_s grew ~10x a step, to 4e4 m in one field
     period, and the rollers' mean speed after that period was 0.063 m/s (4 omega a) against
-    0.0034 m/s with a resolved sub-step. The scene builders keep
-    an explicit n_sub as given, for callers that study the sub-step itself.
+    0.0034 m/s with a resolved sub-step. The scene builders keep an explicit n_sub as given, for
+    callers that study the sub-step itself.
     """
     fields = [(params.f, params.b0)] if fields is None else fields
     need = max(required_n_sub(params, static, f, b0) for f, b0 in fields)

@@ -17,12 +17,12 @@ jax-md allocates the list (``partition.neighbor_list``, Dense format: an (N, K) 
 padded with N) and does the brute-force search of small scenes. For scenes with a cell list
 the in-run rebuild is ours (``_CellSearch``), because jax-md's took half of the coupled step in
 the 40,768-particle roller scene (4.0 s a rebuild on 2 CPU cores, every ~11 steps). It differs
-from jax-md's in three ways, each measured on that scene (benchmarks/bench_neighbors.py):
+from jax-md's in four ways, measured on that scene and the fluid box (benchmarks/bench_neighbors.py):
 - the cell size is chosen at allocation: cells of at least the list radius and a 3 x 3 x 3
   stencil (jax-md's), or of half the radius and a 5 x 5 x 5 one, whichever gives fewer
   candidates a particle (stencil cells x the capacity of a cell). Small cells pad less where
   the particles are unevenly spread: the roller scene takes 125 x 11 = 1,375 candidates instead
-  of 27 x 81 = 2,187; the uniform fluid box 27 x 40 = 1,080 instead of 125 x 11 = 1,375;
+  of 27 x 81 = 2,187; the uniform fluid box 27 x 35 = 945 instead of 125 x 11 = 1,375;
 - candidate coordinates gathered as whole cell rows of a structure-of-arrays table, not one by
   one, and distances computed once (jax-md computes them twice);
 - a candidate's slot in its row counted in two levels, within its cell (unrolled adds over the
